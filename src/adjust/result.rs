@@ -1,0 +1,313 @@
+//! The adjustment result, key for key as `api-v1.md` ("Adjustment result") fixes it, plus
+//! dgcal's additions. Angles are in the flight's `angle_unit`; lengths in m, image in mm/µm.
+
+use serde::{Deserialize, Serialize};
+
+/// A value with its a posteriori standard deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    pub value: f64,
+    pub sigma: f64,
+}
+
+/// An offset, drift or self-calibration parameter with its significance test.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TestedEstimate {
+    pub value: f64,
+    pub sigma: f64,
+    /// |value/σ| exceeds the two-sided t quantile at the requested level.
+    pub significant: bool,
+    /// The parameter was eliminated as insignificant and held at zero in the final adjustment.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub eliminated: bool,
+    /// value / σ.
+    pub t: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Boresight {
+    pub omega: Estimate,
+    pub phi: Estimate,
+    pub kappa: Estimate,
+}
+
+/// One group's position offsets and drifts; only the estimated keys are present.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct PositionOffsetGroup {
+    pub group: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub a0: Option<TestedEstimate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub b0: Option<TestedEstimate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub c0: Option<TestedEstimate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub a1: Option<TestedEstimate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub b1: Option<TestedEstimate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub c1: Option<TestedEstimate>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct AttitudeOffsetGroup {
+    pub group: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub u0: Option<TestedEstimate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub v0: Option<TestedEstimate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub w0: Option<TestedEstimate>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct AttitudeDriftGroup {
+    pub group: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub u1: Option<TestedEstimate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub v1: Option<TestedEstimate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub w1: Option<TestedEstimate>,
+}
+
+/// The body-fixed lever-arm refinement and its correlation with the object-frame shift.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeverArm {
+    /// Body-frame offset (m) x, y, z.
+    pub body_m: [TestedEstimate; 3],
+    /// Correlation of each lever-arm component with the block position offset of the same axis,
+    /// where one is estimated.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub correlation_with_offsets: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SelfCalibrationParameter {
+    pub set: String,
+    pub name: String,
+    pub value: f64,
+    pub sigma: f64,
+    pub significant: bool,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub eliminated: bool,
+    pub t: f64,
+}
+
+/// Total image deformation (Δx, Δy) on a regular grid over the format (seed paper, figures 1–2).
+/// `dx_um[i][j]` is at (`x_mm[j]`, `y_mm[i]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct DeformationGrid {
+    pub x_mm: Vec<f64>,
+    pub y_mm: Vec<f64>,
+    pub dx_um: Vec<Vec<f64>>,
+    pub dy_um: Vec<Vec<f64>>,
+    pub max_um: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct SelfCalibrationResult {
+    pub parameters: Vec<SelfCalibrationParameter>,
+    pub deformation_grid: DeformationGrid,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckPointDifference {
+    pub id: String,
+    /// Estimated minus known (m).
+    pub d_m: [f64; 3],
+    /// Number of rays the point was intersected from.
+    pub rays: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct CheckPointSet {
+    /// `null` where the flight has no check points.
+    pub rms_m: Option<[f64; 3]>,
+    pub points: Vec<CheckPointDifference>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct CheckPoints {
+    pub direct_georeferencing: CheckPointSet,
+    pub integrated: CheckPointSet,
+}
+
+/// Mean and STD (population, divide by n) of GNSS/INS minus control-only EO.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EoDifferenceStats {
+    pub n: usize,
+    pub position_mean_m: Option<[f64; 3]>,
+    pub position_std_m: Option<[f64; 3]>,
+    pub attitude_mean: Option<[f64; 3]>,
+    pub attitude_std: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct EoDifferences {
+    /// False where the flight cannot support a control-only adjustment; `reason` says why.
+    pub available: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub block: Option<EoDifferenceStats>,
+    pub strips: std::collections::BTreeMap<String, EoDifferenceStats>,
+    /// Per exposure: id, strip, ΔX0 (m), Δattitude (angle unit); the paper's figures 3–6.
+    pub exposures: Vec<EoDifferenceExposure>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EoDifferenceExposure {
+    pub id: String,
+    pub strip: String,
+    pub time_s: f64,
+    pub position_m: Option<[f64; 3]>,
+    pub attitude: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FlaggedObservation {
+    pub exposure: String,
+    pub point: String,
+    pub normalized_residual: f64,
+    /// Removed by data snooping (true) or only reported (false).
+    pub removed: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExposureResult {
+    pub id: String,
+    pub strip: String,
+    pub position: [f64; 3],
+    /// Camera attitude: the angles of R_P^L.
+    pub attitude: [f64; 3],
+    pub sigma_position_m: [f64; 3],
+    pub sigma_attitude: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectPointResult {
+    pub id: String,
+    /// `control`, `check` or `tie`.
+    pub role: String,
+    pub xyz: [f64; 3],
+    pub sigma_m: [f64; 3],
+    pub rays: usize,
+}
+
+/// Variance component of one observation group (Förstner): the factor by which its a priori
+/// sigmas should be scaled, and the redundancy it rests on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VarianceComponent {
+    pub group: String,
+    pub n: usize,
+    pub redundancy: f64,
+    /// sqrt(vᵀPv / r) of the group, against a priori σ0 = 1.
+    pub factor: f64,
+    /// The a priori sigma times the factor, in the group's unit (`unit`).
+    pub sigma_estimated: Option<[f64; 3]>,
+    pub unit: String,
+}
+
+/// Internal reliability of one observation (Baarda): redundancy number and minimal detectable
+/// blunder at α = 0.1 %, β = 80 % (δ0 = 4.13).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReliabilityEntry {
+    pub kind: String,
+    pub exposure: Option<String>,
+    pub point: Option<String>,
+    pub redundancy_number: [f64; 3],
+    /// In the observation's unit (mm for image, m for GNSS and control, angle unit for INS).
+    pub mdb: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Reliability {
+    /// Control points sorted by the smallest redundancy number first: what the calibration
+    /// hangs on.
+    pub control_points: Vec<ReliabilityEntry>,
+    pub min_image_redundancy_number: Option<f64>,
+    pub max_image_mdb_mm: Option<f64>,
+}
+
+/// The correlation matrix of the calibration parameters (boresight, offsets, drifts, lever arm,
+/// self-calibration), row-major over `names`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct CalibrationCorrelation {
+    pub names: Vec<String>,
+    pub matrix: Vec<Vec<f64>>,
+}
+
+/// Per-iteration evidence (ceres' Solver::Summary).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IterationRecord {
+    pub iteration: u32,
+    /// vᵀPv after the step.
+    pub cost: f64,
+    pub damping: f64,
+    /// The largest update in units of its parameter's σ-scale (sqrt of the normal diagonal).
+    pub max_scaled_step: f64,
+    pub accepted: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Convergence {
+    pub reason: String,
+    pub measured: f64,
+    pub threshold: f64,
+    pub history: Vec<IterationRecord>,
+    /// Adjustments run to produce this result (snooping and elimination re-adjust).
+    pub adjustments: u32,
+}
+
+/// The full product of one flight's adjustment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdjustmentResult {
+    pub format: String,
+    pub flight_id: String,
+    pub installation: String,
+    pub day: String,
+    pub angle_unit: String,
+    pub converged: bool,
+    pub iterations: u32,
+    pub sigma0: f64,
+    pub redundancy: i64,
+    pub sigma0_test: Sigma0Test,
+    pub observations: ObservationCounts,
+    /// `null` where the boresight was held (`boresight: none`).
+    pub boresight: Option<Boresight>,
+    pub position_offsets: Vec<PositionOffsetGroup>,
+    pub attitude_offsets: Vec<AttitudeOffsetGroup>,
+    pub attitude_drifts: Vec<AttitudeDriftGroup>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lever_arm: Option<LeverArm>,
+    pub self_calibration: SelfCalibrationResult,
+    pub calibration_correlation: CalibrationCorrelation,
+    pub check_points: CheckPoints,
+    pub eo_differences: EoDifferences,
+    pub flagged_observations: Vec<FlaggedObservation>,
+    pub variance_components: Vec<VarianceComponent>,
+    pub reliability: Reliability,
+    pub exposures: Vec<ExposureResult>,
+    pub object_points: Vec<ObjectPointResult>,
+    pub convergence: Convergence,
+}
+
+/// Global test of the a posteriori variance factor: r·σ0² ~ χ²(r).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sigma0Test {
+    pub statistic: f64,
+    pub lower: f64,
+    pub upper: f64,
+    pub level: f64,
+    pub passed: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct ObservationCounts {
+    pub image_points: usize,
+    pub gnss_positions: usize,
+    pub ins_attitudes: usize,
+    pub control_points: usize,
+    pub unknowns: usize,
+}

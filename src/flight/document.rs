@@ -1,0 +1,125 @@
+//! Serde types of the wire format, field for field as `flight-v1.md` lists them.
+//! Unknown fields are rejected everywhere: a misspelt option must not be silently ignored.
+
+use serde::{Deserialize, Serialize};
+
+use super::model::AngleUnit;
+use super::options::{AttitudeOffsetMode, BoresightMode, GroupMode, LeverArmMode};
+
+/// One calibration flight as posted by the pipeline.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FlightDocument {
+    pub format: String,
+    pub installation: String,
+    pub flight_id: String,
+    pub day: String,
+    pub angle_unit: AngleUnit,
+    pub camera: CameraDocument,
+    pub exposures: Vec<ExposureDocument>,
+    #[serde(default)]
+    pub ground_points: Vec<GroundPointDocument>,
+    pub observations: Vec<ObservationDocument>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_image_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adjustment: Option<AdjustmentDocument>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CameraDocument {
+    pub id: String,
+    pub focal_length_mm: f64,
+    pub principal_point_mm: [f64; 2],
+    pub format_mm: [f64; 2],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ebner_b_mm: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ExposureDocument {
+    pub id: String,
+    pub strip: String,
+    pub time_s: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attitude: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_position_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_attitude: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GroundPointDocument {
+    pub id: String,
+    pub xyz: [f64; 3],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_m: Option<[f64; 3]>,
+    pub role: super::model::PointRole,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObservationDocument {
+    pub exposure: String,
+    pub point: String,
+    pub xy_mm: [f64; 2],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_mm: Option<f64>,
+}
+
+/// A self-calibration request: a set name, or a set restricted to some of its parameters.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum SelfCalibrationSpec {
+    Set(String),
+    Subset {
+        set: String,
+        parameters: Vec<String>,
+    },
+}
+
+/// `adjustment` as the document states it; every field optional, filled from the
+/// installation's settings and then the service's configuration.
+///
+/// Fields past `boresight_value` are dgcal extensions of `flight-v1.md` (docs/flight-v1.md).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AdjustmentDocument {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub self_calibration: Option<Vec<SelfCalibrationSpec>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_offsets: Option<GroupMode>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_drift: Option<GroupMode>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attitude_drift: Option<GroupMode>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attitude_offsets: Option<AttitudeOffsetMode>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boresight: Option<BoresightMode>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boresight_value: Option<[f64; 3]>,
+    /// Body-fixed lever-arm refinement (metres, body frame).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lever_arm: Option<LeverArmMode>,
+    /// Baarda data snooping with iterative removal.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snooping: Option<bool>,
+    /// Two-sided significance level of the parameter t-tests (default 0.05).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub significance_level: Option<f64>,
+    /// Eliminate insignificant offsets, drifts and self-calibration parameters and re-adjust.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eliminate_insignificant: Option<bool>,
+    /// Estimate variance components per observation group.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variance_components: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_iterations: Option<u32>,
+}

@@ -1,0 +1,23 @@
+//! The input document `dgcal.flight/1` (`docs/flight-v1.md`): its serde types, the
+//! validation that names every bad field by JSON pointer, and the conversion into the
+//! validated, unit-free [`Flight`] that the adjustment engine consumes.
+
+mod document;
+mod error;
+mod model;
+mod options;
+mod validate;
+
+pub use document::{
+    AdjustmentDocument, CameraDocument, ExposureDocument, FlightDocument, GroundPointDocument,
+    ObservationDocument, SelfCalibrationSpec,
+};
+pub use error::FlightError;
+pub use model::{
+    AngleUnit, Camera, Exposure, Flight, GroundPoint, ImageObservation, PointRole, PriorSigmas,
+};
+pub use options::{
+    AdjustmentOptions, AttitudeOffsetMode, BoresightMode, GroupMode, LeverArmMode,
+    SelfCalibrationChoice, SelfCalibrationSet,
+};
+pub use validate::{FORMAT, FlightDefaults, merge_adjustment, parse_document, parse_flight, validate_document};

@@ -1,0 +1,342 @@
+//! From bytes to a validated [`Flight`]: every refusal names its JSON pointer.
+
+use std::collections::{HashMap, HashSet};
+
+use chrono::NaiveDate;
+use serde::{Deserialize, Serialize};
+
+use super::document::{AdjustmentDocument, FlightDocument, SelfCalibrationSpec};
+use super::error::FlightError;
+use super::model::{Camera, Exposure, Flight, GroundPoint, ImageObservation, PointRole, PriorSigmas};
+use super::options::{AdjustmentOptions, BoresightMode, SelfCalibrationChoice, SelfCalibrationSet};
+use crate::adjust::self_calibration::parameter_names;
+
+/// The one format string this parser accepts.
+pub const FORMAT: &str = "dgcal.flight/1";
+
+/// What a flight falls back on where it is silent: the installation's settings, then the
+/// service's configuration.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FlightDefaults {
+    pub priors: PriorSigmas,
+    pub adjustment: AdjustmentDocument,
+}
+
+/// Parses the wire format; a syntax or type error names the pointer where it occurred.
+pub fn parse_document(bytes: &[u8]) -> Result<FlightDocument, FlightError> {
+    let de = &mut serde_json::Deserializer::from_slice(bytes);
+    let doc: FlightDocument = serde_path_to_error::deserialize(de).map_err(|e| {
+        let pointer = path_to_pointer(e.path());
+        FlightError::Malformed { pointer, message: e.inner().to_string() }
+    })?;
+    Ok(doc)
+}
+
+/// Parses and validates in one step.
+pub fn parse_flight(bytes: &[u8], defaults: &FlightDefaults) -> Result<Flight, FlightError> {
+    validate_document(&parse_document(bytes)?, defaults)
+}
+
+fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
+    use serde_path_to_error::Segment;
+    let mut out = String::new();
+    for seg in path.iter() {
+        match seg {
+            Segment::Seq { index } => out.push_str(&format!("/{index}")),
+            Segment::Map { key } => {
+                out.push('/');
+                out.push_str(&key.replace('~', "~0").replace('/', "~1"));
+            }
+            Segment::Enum { .. } | Segment::Unknown => {}
+        }
+    }
+    out
+}
+
+fn finite<const N: usize>(v: &[f64; N], pointer: &str) -> Result<(), FlightError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(FlightError::invalid(pointer, "must be finite numbers"))
+    }
+}
+
+fn positive<const N: usize>(v: &[f64; N], pointer: &str) -> Result<(), FlightError> {
+    if v.iter().all(|x| x.is_finite() && *x > 0.0) {
+        Ok(())
+    } else {
+        Err(FlightError::invalid(pointer, "every sigma must be a finite number > 0"))
+    }
+}
+
+/// Applies the rules of flight-v1.md and converts to radians and indices.
+pub fn validate_document(
+    doc: &FlightDocument,
+    defaults: &FlightDefaults,
+) -> Result<Flight, FlightError> {
+    if doc.format != FORMAT {
+        return Err(FlightError::invalid("/format", format!("must be \"{FORMAT}\"")));
+    }
+    for (value, pointer) in [(&doc.installation, "/installation"), (&doc.flight_id, "/flight_id")]
+    {
+        let ok = !value.is_empty()
+            && value.len() <= 128
+            && value.chars().all(|c| c.is_ascii_alphanumeric() || "-_.+".contains(c));
+        if !ok {
+            return Err(FlightError::invalid(
+                pointer,
+                "must be 1–128 characters of A–Z, a–z, 0–9, '-', '_', '.', '+'",
+            ));
+        }
+    }
+    let day = NaiveDate::parse_from_str(&doc.day, "%Y-%m-%d")
+        .map_err(|_| FlightError::invalid("/day", "must be an ISO 8601 date (YYYY-MM-DD)"))?;
+    let to_rad = doc.angle_unit.to_rad();
+
+    let cam = &doc.camera;
+    if !(cam.focal_length_mm.is_finite() && cam.focal_length_mm > 0.0) {
+        return Err(FlightError::invalid("/camera/focal_length_mm", "must be > 0"));
+    }
+    finite(&cam.principal_point_mm, "/camera/principal_point_mm")?;
+    positive(&cam.format_mm, "/camera/format_mm")
+        .map_err(|_| FlightError::invalid("/camera/format_mm", "both extents must be > 0"))?;
+    let ebner_b_mm = match cam.ebner_b_mm {
+        Some(b) if b.is_finite() && b > 0.0 => b,
+        Some(_) => return Err(FlightError::invalid("/camera/ebner_b_mm", "must be > 0")),
+        None => 0.4 * cam.format_mm[0].max(cam.format_mm[1]),
+    };
+    let camera = Camera {
+        id: cam.id.clone(),
+        focal_length_mm: cam.focal_length_mm,
+        principal_point_mm: cam.principal_point_mm,
+        format_mm: cam.format_mm,
+        ebner_b_mm,
+    };
+
+    if doc.exposures.is_empty() {
+        return Err(FlightError::invalid("/exposures", "needs at least one exposure"));
+    }
+    let mut exposure_index = HashMap::new();
+    let mut exposures = Vec::with_capacity(doc.exposures.len());
+    for (i, e) in doc.exposures.iter().enumerate() {
+        let p = format!("/exposures/{i}");
+        if e.id.is_empty() {
+            return Err(FlightError::invalid(format!("{p}/id"), "must not be empty"));
+        }
+        if exposure_index.insert(e.id.as_str(), i).is_some() {
+            return Err(FlightError::invalid(format!("{p}/id"), format!("duplicate exposure id {:?}", e.id)));
+        }
+        if !e.time_s.is_finite() {
+            return Err(FlightError::invalid(format!("{p}/time_s"), "must be finite"));
+        }
+        if let Some(pos) = &e.position {
+            finite(pos, &format!("{p}/position"))?;
+        }
+        if let Some(att) = &e.attitude {
+            finite(att, &format!("{p}/attitude"))?;
+        }
+        let sigma_position_m = e.sigma_position_m.unwrap_or(defaults.priors.position_m);
+        positive(&sigma_position_m, &format!("{p}/sigma_position_m"))?;
+        let sigma_attitude_rad = match e.sigma_attitude {
+            Some(s) => {
+                positive(&s, &format!("{p}/sigma_attitude"))?;
+                s.map(|v| v * to_rad)
+            }
+            None => defaults.priors.attitude_rad,
+        };
+        exposures.push(Exposure {
+            id: e.id.clone(),
+            strip: e.strip.clone(),
+            time_s: e.time_s,
+            position: e.position,
+            attitude_rad: e.attitude.map(|a| a.map(|v| v * to_rad)),
+            sigma_position_m,
+            sigma_attitude_rad,
+        });
+    }
+
+    let mut point_index: HashMap<String, usize> = HashMap::new();
+    let mut points = Vec::new();
+    for (i, g) in doc.ground_points.iter().enumerate() {
+        let p = format!("/ground_points/{i}");
+        if g.id.is_empty() {
+            return Err(FlightError::invalid(format!("{p}/id"), "must not be empty"));
+        }
+        if point_index.insert(g.id.clone(), points.len()).is_some() {
+            return Err(FlightError::invalid(format!("{p}/id"), format!("duplicate ground point id {:?}", g.id)));
+        }
+        finite(&g.xyz, &format!("{p}/xyz"))?;
+        match (g.role, g.sigma_m) {
+            (PointRole::Control, None) => {
+                return Err(FlightError::invalid(format!("{p}/sigma_m"), "a control point needs sigma_m"));
+            }
+            (_, Some(s)) => positive(&s, &format!("{p}/sigma_m"))?,
+            (PointRole::Check, None) => {}
+        }
+        points.push(GroundPoint { id: g.id.clone(), role: Some(g.role), xyz: Some(g.xyz), sigma_m: g.sigma_m });
+    }
+
+    if doc.observations.is_empty() {
+        return Err(FlightError::invalid("/observations", "needs image observations"));
+    }
+    if let Some(s) = doc.sigma_image_mm {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(FlightError::invalid("/sigma_image_mm", "must be > 0"));
+        }
+    }
+    let mut seen_pairs = HashSet::new();
+    let mut observations = Vec::with_capacity(doc.observations.len());
+    for (i, o) in doc.observations.iter().enumerate() {
+        let p = format!("/observations/{i}");
+        let Some(&exposure) = exposure_index.get(o.exposure.as_str()) else {
+            return Err(FlightError::invalid(format!("{p}/exposure"), format!("no exposure {:?} in /exposures", o.exposure)));
+        };
+        if o.point.is_empty() {
+            return Err(FlightError::invalid(format!("{p}/point"), "must not be empty"));
+        }
+        let point = *point_index.entry(o.point.clone()).or_insert_with(|| {
+            points.push(GroundPoint { id: o.point.clone(), role: None, xyz: None, sigma_m: None });
+            points.len() - 1
+        });
+        if !seen_pairs.insert((exposure, point)) {
+            return Err(FlightError::invalid(
+                format!("{p}/point"),
+                format!("point {:?} is measured twice in exposure {:?}", o.point, o.exposure),
+            ));
+        }
+        finite(&o.xy_mm, &format!("{p}/xy_mm"))?;
+        let sigma_mm = match (o.sigma_mm, doc.sigma_image_mm) {
+            (Some(s), _) if s.is_finite() && s > 0.0 => s,
+            (Some(_), _) => return Err(FlightError::invalid(format!("{p}/sigma_mm"), "must be > 0")),
+            (None, Some(s)) => s,
+            (None, None) => {
+                return Err(FlightError::invalid(
+                    "/sigma_image_mm",
+                    format!("required: observation {i} has no sigma_mm of its own"),
+                ));
+            }
+        };
+        observations.push(ImageObservation { exposure, point, xy_mm: o.xy_mm, sigma_mm });
+    }
+
+    let options = resolve_options(doc, defaults, to_rad)?;
+    Ok(Flight {
+        installation: doc.installation.clone(),
+        flight_id: doc.flight_id.clone(),
+        day,
+        angle_unit: doc.angle_unit,
+        camera,
+        exposures,
+        points,
+        observations,
+        options,
+    })
+}
+
+/// Merges the document's `adjustment` over the defaults, field by field.
+pub fn merge_adjustment(doc: &AdjustmentDocument, fallback: &AdjustmentDocument) -> AdjustmentDocument {
+    AdjustmentDocument {
+        self_calibration: doc.self_calibration.clone().or_else(|| fallback.self_calibration.clone()),
+        position_offsets: doc.position_offsets.or(fallback.position_offsets),
+        position_drift: doc.position_drift.or(fallback.position_drift),
+        attitude_drift: doc.attitude_drift.or(fallback.attitude_drift),
+        attitude_offsets: doc.attitude_offsets.or(fallback.attitude_offsets),
+        boresight: doc.boresight.or(fallback.boresight),
+        boresight_value: doc.boresight_value.or(fallback.boresight_value),
+        lever_arm: doc.lever_arm.or(fallback.lever_arm),
+        snooping: doc.snooping.or(fallback.snooping),
+        significance_level: doc.significance_level.or(fallback.significance_level),
+        eliminate_insignificant: doc.eliminate_insignificant.or(fallback.eliminate_insignificant),
+        variance_components: doc.variance_components.or(fallback.variance_components),
+        max_iterations: doc.max_iterations.or(fallback.max_iterations),
+    }
+}
+
+fn resolve_options(
+    doc: &FlightDocument,
+    defaults: &FlightDefaults,
+    to_rad: f64,
+) -> Result<AdjustmentOptions, FlightError> {
+    let empty = AdjustmentDocument::default();
+    let a = merge_adjustment(doc.adjustment.as_ref().unwrap_or(&empty), &defaults.adjustment);
+    let base = AdjustmentOptions::default();
+    let any_attitude = doc.exposures.iter().any(|e| e.attitude.is_some());
+
+    let mut self_calibration: Vec<SelfCalibrationChoice> = Vec::new();
+    for (i, spec) in a.self_calibration.iter().flatten().enumerate() {
+        let p = format!("/adjustment/self_calibration/{i}");
+        let (name, subset) = match spec {
+            SelfCalibrationSpec::Set(name) => (name.as_str(), None),
+            SelfCalibrationSpec::Subset { set, parameters } => (set.as_str(), Some(parameters)),
+        };
+        let Some(set) = SelfCalibrationSet::from_name(name) else {
+            return Err(FlightError::invalid(
+                if subset.is_some() { format!("{p}/set") } else { p },
+                format!("unknown self-calibration set {name:?} (ebner12, brown, gruen44)"),
+            ));
+        };
+        if self_calibration.iter().any(|c| c.set == set) {
+            return Err(FlightError::invalid(p, format!("set {name} requested twice")));
+        }
+        let all = parameter_names(set);
+        let parameters = match subset {
+            None => all.iter().map(|s| s.to_string()).collect(),
+            Some(list) => {
+                if list.is_empty() {
+                    return Err(FlightError::invalid(format!("{p}/parameters"), "must name at least one parameter"));
+                }
+                for (j, n) in list.iter().enumerate() {
+                    if !all.contains(&n.as_str()) {
+                        return Err(FlightError::invalid(
+                            format!("{p}/parameters/{j}"),
+                            format!("{name} has no parameter {n:?} (it has {})", all.join(", ")),
+                        ));
+                    }
+                    if list[..j].contains(n) {
+                        return Err(FlightError::invalid(format!("{p}/parameters/{j}"), format!("{n:?} listed twice")));
+                    }
+                }
+                list.clone()
+            }
+        };
+        self_calibration.push(SelfCalibrationChoice { set, parameters });
+    }
+
+    let boresight = a.boresight.unwrap_or(if any_attitude { BoresightMode::Estimate } else { BoresightMode::None });
+    if boresight == BoresightMode::Estimate && !any_attitude {
+        return Err(FlightError::invalid(
+            "/adjustment/boresight",
+            "boresight 'estimate' needs exposures with an attitude; use 'none'",
+        ));
+    }
+    let boresight_value_rad = match a.boresight_value {
+        Some(v) => {
+            finite(&v, "/adjustment/boresight_value")?;
+            v.map(|x| x * to_rad)
+        }
+        None => [0.0; 3],
+    };
+    let significance_level = a.significance_level.unwrap_or(base.significance_level);
+    if !(significance_level > 0.0 && significance_level < 0.5) {
+        return Err(FlightError::invalid("/adjustment/significance_level", "must lie in (0, 0.5)"));
+    }
+    let max_iterations = a.max_iterations.unwrap_or(base.max_iterations);
+    if max_iterations == 0 || max_iterations > 1000 {
+        return Err(FlightError::invalid("/adjustment/max_iterations", "must lie in 1..=1000"));
+    }
+    Ok(AdjustmentOptions {
+        self_calibration,
+        position_offsets: a.position_offsets.unwrap_or_default(),
+        position_drift: a.position_drift.unwrap_or_default(),
+        attitude_drift: a.attitude_drift.unwrap_or_default(),
+        attitude_offsets: a.attitude_offsets.unwrap_or_default(),
+        boresight,
+        boresight_value_rad,
+        lever_arm: a.lever_arm.unwrap_or_default(),
+        snooping: a.snooping.unwrap_or(base.snooping),
+        significance_level,
+        eliminate_insignificant: a.eliminate_insignificant.unwrap_or(base.eliminate_insignificant),
+        variance_components: a.variance_components.unwrap_or(base.variance_components),
+        max_iterations,
+    })
+}
