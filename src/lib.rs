@@ -5,3 +5,19 @@
 pub mod flight;
 /// The photogrammetric core: model, solver, statistics. Knows nothing of HTTP or SQL.
 pub mod adjust;
+/// Flight simulator: scenarios with known truth (the seed paper's calibration days, big blocks).
+pub mod simulate;
+/// Long-term stability: daily series, robust statistics, flags, recommended calibration.
+pub mod stability;
+/// Typed, layered configuration: config/default.toml → file → DGCAL_… environment.
+pub mod settings;
+/// The tracing subscriber and span helpers.
+pub mod telemetry;
+/// Persistence behind one interface (SQLite now, PostgreSQL later).
+pub mod store;
+/// The durable job queue and its worker pool.
+pub mod queue;
+/// The HTTP API: router, one file per resource, the one ApiError.
+pub mod http;
+/// The `dgcal` command line.
+pub mod cli;

@@ -1,0 +1,1 @@
+//! The tracing subscriber (being built).
