@@ -1,11 +1,149 @@
-//! `dgcal adjust`.
+//! `dgcal adjust`: one flight to stdout (or `-o FILE`), or many flights / a folder into
+//! `--out DIR` as `<flight_id>.result.json`, adjusted in parallel on all cores.
 
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-#[derive(Debug, clap::Args)]
-pub struct AdjustArgs {}
+use rayon::prelude::*;
 
-pub fn run(_args: AdjustArgs) -> ExitCode {
-    eprintln!("dgcal adjust: not built yet");
-    ExitCode::FAILURE
+use crate::adjust::{AdjustmentResult, adjust};
+use crate::flight::{FlightDefaults, SelfCalibrationSpec, parse_document, validate_document};
+
+#[derive(Debug, clap::Args)]
+pub struct AdjustArgs {
+    /// Flight documents (dgcal.flight/1) or folders holding `*.json` flight documents.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Write the single result here instead of stdout.
+    #[arg(short = 'o', long = "output", conflicts_with = "out")]
+    pub output: Option<PathBuf>,
+    /// Write `<flight_id>.result.json` per flight into this folder (batch form).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Baarda data snooping with iterative removal (overrides the document).
+    #[arg(long)]
+    pub snoop: bool,
+    /// Self-calibration sets, e.g. `ebner12`, `brown`, `none` (overrides the document).
+    #[arg(long = "self-calibration", value_delimiter = ',')]
+    pub self_calibration: Option<Vec<String>>,
+    /// Eliminate insignificant offsets, drifts and self-calibration terms.
+    #[arg(long)]
+    pub eliminate: bool,
+    /// Estimate variance components per observation group.
+    #[arg(long)]
+    pub variance_components: bool,
+    /// Compact JSON instead of pretty-printed.
+    #[arg(long)]
+    pub compact: bool,
+}
+
+/// Reads, validates with the command-line overrides and adjusts one document.
+pub fn adjust_file(path: &Path, args: &AdjustArgs) -> Result<AdjustmentResult, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut doc = parse_document(&bytes).map_err(|e| format!("{}: refused: {e}", path.display()))?;
+    let adj = doc.adjustment.get_or_insert_with(Default::default);
+    if args.snoop {
+        adj.snooping = Some(true);
+    }
+    if args.eliminate {
+        adj.eliminate_insignificant = Some(true);
+    }
+    if args.variance_components {
+        adj.variance_components = Some(true);
+    }
+    if let Some(sets) = &args.self_calibration {
+        adj.self_calibration = Some(sets.iter().filter(|s| s.as_str() != "none").map(|s| SelfCalibrationSpec::Set(s.clone())).collect());
+    }
+    let flight = validate_document(&doc, &FlightDefaults::default()).map_err(|e| format!("{}: refused: {e}", path.display()))?;
+    adjust(&flight).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
+    let mut out = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(p)
+                .map_err(|e| format!("{}: {e}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| {
+                    let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                    name.ends_with(".json") && !name.ends_with(".truth.json") && !name.ends_with(".result.json")
+                })
+                .collect();
+            files.sort();
+            out.extend(files);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+fn to_json(result: &AdjustmentResult, compact: bool) -> String {
+    let s = if compact { serde_json::to_string(result) } else { serde_json::to_string_pretty(result) };
+    s.unwrap_or_else(|e| format!("{{\"error\": \"serialisation failed: {e}\"}}"))
+}
+
+pub fn run(args: AdjustArgs) -> ExitCode {
+    let files = match collect_inputs(&args.inputs) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("dgcal adjust: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let Some(dir) = &args.out else {
+        if files.len() != 1 {
+            eprintln!("dgcal adjust: {} inputs need --out DIR", files.len());
+            return ExitCode::FAILURE;
+        }
+        return match adjust_file(&files[0], &args) {
+            Ok(result) => {
+                let text = to_json(&result, args.compact);
+                let written = match &args.output {
+                    Some(o) => std::fs::write(o, text + "\n").map_err(|e| format!("{}: {e}", o.display())),
+                    None => {
+                        use std::io::Write;
+                        writeln!(std::io::stdout(), "{text}").map_err(|e| e.to_string())
+                    }
+                };
+                match written {
+                    Ok(()) => ExitCode::SUCCESS,
+                    Err(e) => {
+                        eprintln!("dgcal adjust: {e}");
+                        ExitCode::FAILURE
+                    }
+                }
+            }
+            Err(e) => {
+                eprintln!("dgcal adjust: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    };
+    if let Err(e) = std::fs::create_dir_all(dir) {
+        eprintln!("dgcal adjust: {}: {e}", dir.display());
+        return ExitCode::FAILURE;
+    }
+    let started = std::time::Instant::now();
+    let failures: Vec<String> = files
+        .par_iter()
+        .filter_map(|f| match adjust_file(f, &args) {
+            Ok(result) => {
+                let path = dir.join(format!("{}.result.json", result.flight_id));
+                std::fs::write(&path, to_json(&result, args.compact) + "\n").err().map(|e| format!("{}: {e}", path.display()))
+            }
+            Err(e) => Some(e),
+        })
+        .collect();
+    for f in &failures {
+        eprintln!("dgcal adjust: {f}");
+    }
+    eprintln!(
+        "dgcal adjust: {} of {} flights adjusted in {:.3} s",
+        files.len() - failures.len(),
+        files.len(),
+        started.elapsed().as_secs_f64()
+    );
+    if failures.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE }
 }

@@ -1,0 +1,104 @@
+//! Checks, before adjusting, that the request is determined: rays per point and exposure,
+//! separable groups, independent self-calibration terms. Each refusal names what cannot be
+//! determined; the numerical rank test in the solver catches whatever slips through.
+
+use nalgebra::Vector2;
+
+use super::AdjustError;
+use super::problem::Problem;
+use super::self_calibration::linear_dependencies;
+use crate::flight::{AttitudeOffsetMode, BoresightMode, SelfCalibrationSet};
+
+/// Refuses requests the data cannot determine.
+pub fn check(problem: &Problem) -> Result<(), AdjustError> {
+    let flight = problem.flight;
+    let opts = &flight.options;
+    if let Some(i) = opts.self_calibration.iter().position(|c| c.set == SelfCalibrationSet::Gruen44) {
+        return Err(AdjustError::Unsupported {
+            pointer: Some(format!("/adjustment/self_calibration/{i}")),
+            message: "the Grün 44-parameter set is not offered by this version; use ebner12 or brown".into(),
+        });
+    }
+    let deps = linear_dependencies(&problem.self_calibration, flight.camera.format_mm);
+    if let Some((name, on)) = deps.first() {
+        let names: Vec<String> = deps.iter().map(|(n, _)| n.clone()).collect();
+        return Err(AdjustError::undetermined(
+            Some("/adjustment/self_calibration"),
+            names,
+            format!(
+                "self-calibration terms are linearly dependent over the format: {name} is a combination of {}; \
+                 full ebner12 and brown together are singular — restrict brown to a subset without dc, b1, b2",
+                on.join(", ")
+            ),
+        ));
+    }
+    let obs = &flight.observations;
+    for (j, list) in problem.point_observations.iter().enumerate() {
+        let p = &flight.points[j];
+        let kept = list.iter().filter(|i| !problem.removed[**i]).count();
+        if !p.is_control() && kept == 1 {
+            let role = if p.is_check() { "check point" } else { "tie point" };
+            return Err(AdjustError::undetermined(
+                Some(&format!("/observations/{}", list[0])),
+                vec![format!("point {}", p.id)],
+                format!("{role} {} is seen in one image only; it needs at least two rays", p.id),
+            ));
+        }
+    }
+    for (e, exp) in flight.exposures.iter().enumerate() {
+        let n = obs.iter().enumerate().filter(|(i, o)| o.exposure == e && !problem.removed[*i]).count();
+        let full_prior = problem.uses_gnss_ins() && exp.position.is_some() && exp.attitude_rad.is_some();
+        if n < 3 && !full_prior {
+            return Err(AdjustError::undetermined(
+                Some(&format!("/exposures/{e}")),
+                vec![format!("exposure {}", exp.id)],
+                format!("exposure {} has {n} image observations and no full GNSS/INS orientation; it needs at least 3", exp.id),
+            ));
+        }
+    }
+    if problem.uses_gnss_ins() && opts.attitude_offsets == AttitudeOffsetMode::StripAll && opts.boresight == BoresightMode::Estimate && problem.strips.len() > 1 {
+        // The object frame sees Δω, Δφ rotated by each strip's heading: with zero-sum strip offsets
+        // they separate only if the strips' unit heading vectors do not cancel (conventions.md).
+        let headings = strip_headings(problem);
+        let sum: Vector2<f64> = headings.iter().sum();
+        if sum.norm() < 0.25 {
+            return Err(AdjustError::undetermined(
+                Some("/adjustment/attitude_offsets"),
+                vec!["boresight.omega".into(), "boresight.phi".into(), "u0".into(), "v0".into()],
+                format!(
+                    "attitude_offsets 'strip_all' with strips {:?} whose headings cancel cannot separate the boresight's Δω, Δφ from the strip offsets u0, v0; use 'strip' (heading offsets only)",
+                    problem.strips
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Unit heading of each strip: the direction of flight from GNSS positions, else from κ̃.
+pub fn strip_headings(problem: &Problem) -> Vec<Vector2<f64>> {
+    let flight = problem.flight;
+    problem
+        .strips
+        .iter()
+        .map(|s| {
+            let mut exps: Vec<_> = flight.exposures.iter().filter(|e| &e.strip == s).collect();
+            exps.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+            let first = exps.first().and_then(|e| e.position);
+            let last = exps.last().and_then(|e| e.position);
+            if let (Some(a), Some(b)) = (first, last) {
+                let d = Vector2::new(b[0] - a[0], b[1] - a[1]);
+                if d.norm() > 1e-6 {
+                    return d.normalize();
+                }
+            }
+            // x is the nominal flight direction: heading = κ of the body attitude.
+            let k: Vec<f64> = exps.iter().filter_map(|e| e.attitude_rad.map(|a| a[2])).collect();
+            if k.is_empty() {
+                return Vector2::zeros();
+            }
+            let (sx, sy) = k.iter().fold((0.0, 0.0), |(x, y), k| (x + k.cos(), y + k.sin()));
+            Vector2::new(sx, sy).normalize()
+        })
+        .collect()
+}

@@ -1,0 +1,108 @@
+//! GNSS/INS minus a control-only adjustment of the same flight (seed paper, tables 2 and 3):
+//! position X̃0 − X0_AT; attitude (ω̃, φ̃, κ̃) − angles(R_P^L,AT · ΔR_P^Bᵀ) with the estimated
+//! boresight (conventions.md, "Check points and EO differences").
+
+use std::collections::BTreeMap;
+
+use nalgebra::Vector3;
+
+use super::evaluate::State;
+use super::problem::{Mode, Problem};
+use super::result::{EoDifferenceExposure, EoDifferenceStats, EoDifferences};
+use super::rotation::{angle_difference, angles, rotation};
+use super::{AdjustError, resection, solver};
+use crate::flight::Flight;
+
+/// Runs the control-only adjustment and compares. `boresight` is the integrated estimate
+/// (radians); `self_calibration` whether to keep the flight's self-calibration terms.
+pub fn eo_differences(flight: &Flight, integrated: &State, integrated_problem: &Problem, boresight: [f64; 3]) -> EoDifferences {
+    if !flight.exposures.iter().any(|e| e.position.is_some() || e.attitude_rad.is_some()) {
+        return unavailable("the flight has no GNSS/INS observations to compare");
+    }
+    let n_control = flight.points.iter().filter(|p| p.is_control()).count();
+    if n_control < 3 {
+        return unavailable(&format!("a control-only adjustment needs at least 3 control points; the flight has {n_control}"));
+    }
+    let with_selfcal = match control_only(flight, integrated, integrated_problem, boresight, true) {
+        Ok(s) => Ok(s),
+        Err(_) => control_only(flight, integrated, integrated_problem, boresight, false),
+    };
+    let state = match with_selfcal {
+        Ok(s) => s,
+        Err(e) => return unavailable(&format!("the control-only adjustment is not determined: {e}")),
+    };
+    let u = flight.angle_unit.to_rad();
+    let mut exposures = Vec::new();
+    for (e, exp) in flight.exposures.iter().enumerate() {
+        let position_m = exp.position.map(|p| {
+            let d = Vector3::from(p) - (state.centres[e] + integrated_problem.origin);
+            [d.x, d.y, d.z]
+        });
+        let attitude = exp.attitude_rad.map(|obs| {
+            let body_at = state.body[e];
+            [0, 1, 2].map(|k| angle_difference(obs[k], body_at[k]) / u)
+        });
+        exposures.push(EoDifferenceExposure { id: exp.id.clone(), strip: exp.strip.clone(), time_s: exp.time_s, position_m, attitude });
+    }
+    let block = Some(stats(exposures.iter()));
+    let mut strips = BTreeMap::new();
+    for s in flight.strips() {
+        strips.insert(s.clone(), stats(exposures.iter().filter(|x| x.strip == s)));
+    }
+    EoDifferences { available: true, reason: None, block, strips, exposures }
+}
+
+fn unavailable(reason: &str) -> EoDifferences {
+    EoDifferences { available: false, reason: Some(reason.to_string()), ..Default::default() }
+}
+
+/// The control-only adjustment: body angles there are camera angles rotated back by the held
+/// boresight, so they compare directly with the observed body attitudes.
+fn control_only(flight: &Flight, integrated: &State, ip: &Problem, boresight: [f64; 3], keep_selfcal: bool) -> Result<State, AdjustError> {
+    let mut f = flight.clone();
+    if !keep_selfcal {
+        f.options.self_calibration.clear();
+    }
+    f.options.boresight_value_rad = boresight;
+    let mut problem = Problem::new(&f, Mode::ControlOnly);
+    problem.origin = ip.origin;
+    problem.boresight_fixed = boresight;
+    problem.removed = ip.removed.clone();
+    super::determinability::check(&problem)?;
+    // Start from the integrated solution: same points and poses, calibration dropped.
+    let mut initial = match resection::initial_state(&problem) {
+        Ok(s) => s,
+        Err(_) => integrated.clone(),
+    };
+    initial.centres = integrated.centres.clone();
+    initial.points = integrated.points.clone();
+    initial.body = (0..f.exposures.len())
+        .map(|e| angles(&(integrated.camera_rotation(ip, e) * rotation(boresight).transpose())))
+        .collect();
+    if keep_selfcal {
+        let k = problem.self_calibration.len();
+        initial.globals[problem.self_calibration_start..problem.self_calibration_start + k]
+            .copy_from_slice(&integrated.globals[ip.self_calibration_start..ip.self_calibration_start + k]);
+    }
+    Ok(solver::solve(&problem, initial)?.state)
+}
+
+/// Mean and population STD (divide by n) over exposures.
+fn stats<'a>(items: impl Iterator<Item = &'a EoDifferenceExposure>) -> EoDifferenceStats {
+    let items: Vec<_> = items.collect();
+    let pos: Vec<[f64; 3]> = items.iter().filter_map(|x| x.position_m).collect();
+    let att: Vec<[f64; 3]> = items.iter().filter_map(|x| x.attitude).collect();
+    let (pm, ps) = mean_std(&pos);
+    let (am, asd) = mean_std(&att);
+    EoDifferenceStats { n: items.len(), position_mean_m: pm, position_std_m: ps, attitude_mean: am, attitude_std: asd }
+}
+
+fn mean_std(v: &[[f64; 3]]) -> (Option<[f64; 3]>, Option<[f64; 3]>) {
+    if v.is_empty() {
+        return (None, None);
+    }
+    let n = v.len() as f64;
+    let mean = [0, 1, 2].map(|k| v.iter().map(|x| x[k]).sum::<f64>() / n);
+    let std = [0, 1, 2].map(|k| (v.iter().map(|x| (x[k] - mean[k]).powi(2)).sum::<f64>() / n).sqrt());
+    (Some(mean), Some(std))
+}

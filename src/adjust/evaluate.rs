@@ -1,0 +1,246 @@
+//! Residuals and Jacobians of every observation type, whitened by their sigmas (seed paper,
+//! equation 4: image coordinates, GNSS/INS observed unknowns, control points).
+//!
+//! Residual = (model − observed) / (σ · √variance_factor). Jacobian blocks:
+//! image `d(xy)/d(exposure)`: 2×6 (X0, body ω φ κ), `d(xy)/d(point)`: 2×3, globals 2×1 each;
+//! GNSS `d(X̃0)/d(exposure)`: 3×6; INS `d(att)/d(exposure)`: 3×6; control `d/d(point)`: 3×3.
+
+use nalgebra::{Matrix2x3, Matrix3, Matrix3x6, Matrix2x6, Vector2, Vector3};
+
+use super::collinearity::d_xy_d_uvw;
+use super::problem::{GROUP_CONTROL, GROUP_GNSS, GROUP_IMAGE, GROUP_INS, Problem};
+use super::rotation::{angle_difference, rotation, rotation_partials};
+
+/// The current values of all unknowns, object coordinates reduced by `Problem::origin`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct State {
+    pub centres: Vec<Vector3<f64>>,
+    /// Body attitude (ω_B, φ_B, κ_B), radians.
+    pub body: Vec<[f64; 3]>,
+    pub points: Vec<Vector3<f64>>,
+    pub globals: Vec<f64>,
+}
+
+/// Image globals: boresight (3) and self-calibration terms (at most 22 with Ebner + Brown).
+pub const MAX_IMAGE_GLOBALS: usize = 3 + 22;
+
+/// One image observation linearised.
+#[derive(Debug, Clone)]
+pub struct ImageRow {
+    pub r: Vector2<f64>,
+    pub j_exposure: Matrix2x6<f64>,
+    pub j_point: Matrix2x3<f64>,
+    /// (global index, column) pairs; `n_globals` valid.
+    pub j_globals: [(usize, Vector2<f64>); MAX_IMAGE_GLOBALS],
+    pub n_globals: usize,
+}
+
+/// One GNSS, INS or control observation linearised (3 rows).
+#[derive(Debug, Clone)]
+pub struct PriorRow {
+    pub group: usize,
+    pub exposure: Option<usize>,
+    pub point: Option<usize>,
+    pub r: Vector3<f64>,
+    pub j_exposure: Matrix3x6<f64>,
+    pub j_point: Matrix3<f64>,
+    pub j_globals: Vec<(usize, Vector3<f64>)>,
+}
+
+impl State {
+    pub fn boresight(&self, problem: &Problem) -> [f64; 3] {
+        match problem.boresight {
+            Some(b) => [self.globals[b], self.globals[b + 1], self.globals[b + 2]],
+            None => problem.boresight_fixed,
+        }
+    }
+
+    /// R_P^L = R_B^L · ΔR_P^B (seed paper, equation 2).
+    pub fn camera_rotation(&self, problem: &Problem, e: usize) -> Matrix3<f64> {
+        rotation(self.body[e]) * rotation(self.boresight(problem))
+    }
+
+    fn self_calibration_values<'s>(&'s self, problem: &Problem) -> &'s [f64] {
+        let s = problem.self_calibration_start;
+        &self.globals[s..s + problem.self_calibration.len()]
+    }
+}
+
+/// Linearises image observation `i` at `state`.
+pub fn image_row(problem: &Problem, state: &State, i: usize) -> ImageRow {
+    let flight = problem.flight;
+    let obs = &flight.observations[i];
+    let cam = &flight.camera;
+    let (e, j) = (obs.exposure, obs.point);
+    let scale = 1.0 / (obs.sigma_mm * problem.variance_factors[GROUP_IMAGE].sqrt());
+
+    let boresight = state.boresight(problem);
+    let r_body = rotation(state.body[e]);
+    let r_bore = rotation(boresight);
+    let r = r_body * r_bore;
+    let d = state.points[j] - state.centres[e];
+    let uvw = r.transpose() * d;
+    let c = cam.focal_length_mm;
+    let pp = cam.principal_point_mm;
+    let xbar = obs.xy_mm[0] - pp[0];
+    let ybar = obs.xy_mm[1] - pp[1];
+    let (dx, dy) = problem.self_calibration.correction(xbar, ybar, state.self_calibration_values(problem));
+    let model = Vector2::new(pp[0] - c * uvw.x / uvw.z + dx, pp[1] - c * uvw.y / uvw.z + dy);
+    let residual = (model - Vector2::new(obs.xy_mm[0], obs.xy_mm[1])) * scale;
+
+    let dxy = d_xy_d_uvw(&uvw, c) * scale; // 2×3
+    let rt = r.transpose();
+    let j_point = dxy * rt; // d(xy)/d(point): 2×3
+    let mut j_exposure = Matrix2x6::zeros();
+    j_exposure.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-j_point));
+    let body_partials = rotation_partials(state.body[e]);
+    for a in 0..3 {
+        let duvw = (body_partials[a] * r_bore).transpose() * d;
+        j_exposure.fixed_view_mut::<2, 1>(0, 3 + a).copy_from(&(dxy * duvw));
+    }
+    let mut j_globals = [(0usize, Vector2::zeros()); MAX_IMAGE_GLOBALS];
+    let mut n = 0;
+    if let Some(b) = problem.boresight {
+        let bore_partials = rotation_partials(boresight);
+        for a in 0..3 {
+            let duvw = (r_body * bore_partials[a]).transpose() * d;
+            j_globals[n] = (b + a, dxy * duvw);
+            n += 1;
+        }
+    }
+    if !problem.self_calibration.is_empty() {
+        let mut basis = [(0.0, 0.0); MAX_IMAGE_GLOBALS];
+        let k = problem.self_calibration.len();
+        problem.self_calibration.basis(xbar, ybar, &mut basis[..k]);
+        for (t, (fx, fy)) in basis[..k].iter().enumerate() {
+            j_globals[n] = (problem.self_calibration_start + t, Vector2::new(*fx, *fy) * scale);
+            n += 1;
+        }
+    }
+    ImageRow { r: residual, j_exposure, j_point, j_globals, n_globals: n }
+}
+
+/// All GNSS, INS and control observations, linearised.
+pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
+    let flight = problem.flight;
+    let mut rows = Vec::new();
+    if problem.uses_gnss_ins() {
+        for (e, exp) in flight.exposures.iter().enumerate() {
+            let links = problem.links[e];
+            if let Some(observed) = exp.position {
+                let observed = Vector3::from(observed) - problem.origin;
+                let vf = problem.variance_factors[GROUP_GNSS].sqrt();
+                let w = Vector3::from(exp.sigma_position_m).map(|s| 1.0 / (s * vf));
+                let weight = Matrix3::from_diagonal(&w);
+                let mut model = state.centres[e];
+                let mut j_exposure = Matrix3x6::zeros();
+                j_exposure.fixed_view_mut::<3, 3>(0, 0).copy_from(&weight);
+                let mut j_globals = Vec::new();
+                if let Some(start) = links.position_offset {
+                    model += Vector3::new(state.globals[start], state.globals[start + 1], state.globals[start + 2]);
+                    for a in 0..3 {
+                        j_globals.push((start + a, weight.column(a).into_owned()));
+                    }
+                }
+                if let Some((start, dt)) = links.position_drift {
+                    model += Vector3::new(state.globals[start], state.globals[start + 1], state.globals[start + 2]) * dt;
+                    for a in 0..3 {
+                        j_globals.push((start + a, weight.column(a) * dt));
+                    }
+                }
+                if let Some(start) = problem.lever_arm {
+                    // X̃0 = X0 + R_B^L · l: the lever arm rotates with the attitude.
+                    let lever = Vector3::new(state.globals[start], state.globals[start + 1], state.globals[start + 2]);
+                    let r_body = rotation(state.body[e]);
+                    model += r_body * lever;
+                    let partials = rotation_partials(state.body[e]);
+                    for a in 0..3 {
+                        j_exposure.fixed_view_mut::<3, 1>(0, 3 + a).copy_from(&(weight * partials[a] * lever));
+                        j_globals.push((start + a, weight * r_body.column(a)));
+                    }
+                }
+                rows.push(PriorRow {
+                    group: GROUP_GNSS,
+                    exposure: Some(e),
+                    point: None,
+                    r: weight * (model - observed),
+                    j_exposure,
+                    j_point: Matrix3::zeros(),
+                    j_globals,
+                });
+            }
+            if let Some(observed) = exp.attitude_rad {
+                let vf = problem.variance_factors[GROUP_INS].sqrt();
+                let w = Vector3::from(exp.sigma_attitude_rad).map(|s| 1.0 / (s * vf));
+                let weight = Matrix3::from_diagonal(&w);
+                let mut model = state.body[e];
+                let mut j_exposure = Matrix3x6::zeros();
+                j_exposure.fixed_view_mut::<3, 3>(0, 3).copy_from(&weight);
+                let mut j_globals = Vec::new();
+                let s = links.strip;
+                for axis in 0..3 {
+                    let Some(start) = problem.strip_offsets[axis] else { continue };
+                    let free = problem.free_strips();
+                    if s < free {
+                        model[axis] += state.globals[start + s];
+                        j_globals.push((start + s, weight.column(axis).into_owned()));
+                    } else {
+                        for k in 0..free {
+                            model[axis] -= state.globals[start + k];
+                            j_globals.push((start + k, -weight.column(axis)));
+                        }
+                    }
+                }
+                if let Some((start, dt)) = links.attitude_drift {
+                    for a in 0..3 {
+                        model[a] += state.globals[start + a] * dt;
+                        j_globals.push((start + a, weight.column(a) * dt));
+                    }
+                }
+                let diff = Vector3::new(
+                    angle_difference(model[0], observed[0]),
+                    angle_difference(model[1], observed[1]),
+                    angle_difference(model[2], observed[2]),
+                );
+                rows.push(PriorRow {
+                    group: GROUP_INS,
+                    exposure: Some(e),
+                    point: None,
+                    r: weight * diff,
+                    j_exposure,
+                    j_point: Matrix3::zeros(),
+                    j_globals,
+                });
+            }
+        }
+    }
+    for (j, p) in flight.points.iter().enumerate() {
+        if !p.is_control() || !problem.point_active(j) {
+            continue;
+        }
+        let (Some(xyz), Some(sigma)) = (p.xyz, p.sigma_m) else { continue };
+        let vf = problem.variance_factors[GROUP_CONTROL].sqrt();
+        let weight = Matrix3::from_diagonal(&Vector3::from(sigma).map(|s| 1.0 / (s * vf)));
+        rows.push(PriorRow {
+            group: GROUP_CONTROL,
+            exposure: None,
+            point: Some(j),
+            r: weight * (state.points[j] - (Vector3::from(xyz) - problem.origin)),
+            j_exposure: Matrix3x6::zeros(),
+            j_point: weight,
+            j_globals: Vec::new(),
+        });
+    }
+    rows
+}
+
+/// vᵀPv at `state`: the sum of squared whitened residuals.
+pub fn cost(problem: &Problem, state: &State) -> f64 {
+    let mut sum = 0.0;
+    for i in 0..problem.flight.observations.len() {
+        if !problem.removed[i] {
+            sum += image_row(problem, state, i).r.norm_squared();
+        }
+    }
+    sum + prior_rows(problem, state).iter().map(|r| r.r.norm_squared()).sum::<f64>()
+}
