@@ -242,3 +242,6 @@ fn variance_components(problem: &Problem, stats: &[ObservationStatistic]) -> Vec
     out
 }
 
+
+#[cfg(test)]
+mod jacobian_tests;
