@@ -234,12 +234,30 @@ pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
     rows
 }
 
+/// The whitened residual of image observation `i` alone (no Jacobian): the cost's hot path.
+pub fn image_residual(problem: &Problem, state: &State, i: usize, r_cam: &[Matrix3<f64>]) -> Vector2<f64> {
+    let flight = problem.flight;
+    let obs = &flight.observations[i];
+    let cam = &flight.camera;
+    let uvw = r_cam[obs.exposure].transpose() * (state.points[obs.point] - state.centres[obs.exposure]);
+    let c = cam.focal_length_mm;
+    let pp = cam.principal_point_mm;
+    let (dx, dy) = if problem.self_calibration.is_empty() {
+        (0.0, 0.0)
+    } else {
+        problem.self_calibration.correction(obs.xy_mm[0] - pp[0], obs.xy_mm[1] - pp[1], state.self_calibration_values(problem))
+    };
+    let model = Vector2::new(pp[0] - c * uvw.x / uvw.z + dx, pp[1] - c * uvw.y / uvw.z + dy);
+    (model - Vector2::new(obs.xy_mm[0], obs.xy_mm[1])) / (obs.sigma_mm * problem.variance_factors[GROUP_IMAGE].sqrt())
+}
+
 /// vᵀPv at `state`: the sum of squared whitened residuals.
 pub fn cost(problem: &Problem, state: &State) -> f64 {
+    let r_cam: Vec<Matrix3<f64>> = (0..state.centres.len()).map(|e| state.camera_rotation(problem, e)).collect();
     let mut sum = 0.0;
     for i in 0..problem.flight.observations.len() {
         if !problem.removed[i] {
-            sum += image_row(problem, state, i).r.norm_squared();
+            sum += image_residual(problem, state, i, &r_cam).norm_squared();
         }
     }
     sum + prior_rows(problem, state).iter().map(|r| r.r.norm_squared()).sum::<f64>()
