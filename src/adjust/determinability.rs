@@ -72,6 +72,22 @@ pub fn check(problem: &Problem) -> Result<(), AdjustError> {
             ));
         }
     }
+    if problem.lever_arm.is_some() && !problem.position_groups.is_empty() {
+        // The lever arm rotates with the heading, the object-frame offset does not: they
+        // separate only where headings differ substantially (opposite strips, cross strips).
+        let headings = strip_headings(problem);
+        let spread = headings
+            .iter()
+            .flat_map(|a| headings.iter().map(move |b| a.dot(b)))
+            .fold(1.0_f64, f64::min);
+        if spread > 0.5 {
+            return Err(AdjustError::undetermined(
+                Some("/adjustment/lever_arm"),
+                vec!["lever_arm.x".into(), "lever_arm.y".into(), "block.a0".into(), "block.b0".into()],
+                "the lever arm cannot be separated from the position offsets: all strips fly the same heading; fly opposite or crossing strips, or drop lever_arm",
+            ));
+        }
+    }
     Ok(())
 }
 

@@ -210,7 +210,14 @@ impl<'a> Problem<'a> {
         for (i, o) in flight.observations.iter().enumerate() {
             point_observations[o.point].push(i);
         }
-        let held = vec![false; globals.len()];
+        let mut held = vec![false; globals.len()];
+        // R_B^L·(0, 0, l_z) ≈ (0, 0, l_z) for any heading of a level camera: with a vertical
+        // position offset the vertical lever arm is not separable, so it is held at zero.
+        if let Some(l) = lever_arm {
+            if !position_groups.is_empty() {
+                held[l + 2] = true;
+            }
+        }
         Self {
             flight,
             mode,
