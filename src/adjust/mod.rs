@@ -188,6 +188,34 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     })
 }
 
+/// What [`solve_only`] reports: the adjustment to convergence without the statistics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveSummary {
+    pub iterations: u32,
+    pub sigma0: f64,
+    pub redundancy: i64,
+    pub unknowns: usize,
+    pub history: Vec<result::IterationRecord>,
+}
+
+/// The integrated adjustment to convergence only — initial values, Gauss–Newton/LM — without
+/// covariances, snooping or the comparison adjustments: the figure the 1000-image benchmark
+/// compares with Ceres' SPARSE_SCHUR.
+pub fn solve_only(flight: &Flight) -> Result<SolveSummary, AdjustError> {
+    let problem = Problem::new(flight, Mode::Integrated);
+    determinability::check(&problem)?;
+    let initial = resection::initial_state(&problem)?;
+    let solution = solver::solve(&problem, initial)?;
+    let redundancy = statistics::redundancy(&problem, &solution);
+    Ok(SolveSummary {
+        iterations: solution.iterations,
+        sigma0: (solution.cost / redundancy.max(1) as f64).sqrt(),
+        redundancy,
+        unknowns: solution.system.dimension() + 3 * solution.points.iter().flatten().count(),
+        history: solution.history,
+    })
+}
+
 fn worst_image_observation(stats: &[ObservationStatistic]) -> Option<(usize, f64)> {
     let mut best: Option<(usize, f64)> = None;
     for s in stats {

@@ -1,0 +1,37 @@
+//! Engine benchmarks (issue 2, "Performance"):
+//! - the seed paper's calibration block (14 images, 21 GCPs, Ebner 12), whole product with data
+//!   snooping, the control-only adjustment and the forward intersections;
+//! - a 1000-image block (10 strips × 100, digital frame camera, ~400 tie observations per image,
+//!   GNSS/INS priors, one boresight) to convergence.
+//!
+//! `cargo bench --bench engine` (criterion, one thread).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use dgcal::adjust::adjust;
+use dgcal::flight::{Flight, validate_document};
+use dgcal::simulate::{BlockOptions, PaperOptions, block, paper_days};
+
+fn paper_flight() -> Flight {
+    let sim = paper_days(&PaperOptions::default(), 1, 42).pop().unwrap();
+    let mut doc = sim.document;
+    doc.adjustment.get_or_insert_with(Default::default).snooping = Some(true);
+    validate_document(&doc, &Default::default()).unwrap()
+}
+
+fn paper_block(c: &mut Criterion) {
+    let flight = paper_flight();
+    adjust(&flight).expect("paper block adjusts");
+    c.bench_function("paper_block_whole_product", |b| b.iter(|| adjust(std::hint::black_box(&flight)).unwrap()));
+}
+
+fn large_block(c: &mut Criterion) {
+    let sim = block(&BlockOptions::default(), 7);
+    let flight = validate_document(&sim.document, &Default::default()).unwrap();
+    let mut group = c.benchmark_group("block_1000_images");
+    group.sample_size(10);
+    group.bench_function("to_convergence", |b| b.iter(|| dgcal::adjust::solve_only(std::hint::black_box(&flight)).unwrap()));
+    group.finish();
+}
+
+criterion_group!(benches, paper_block, large_block);
+criterion_main!(benches);
