@@ -131,6 +131,9 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         return Err(AdjustError::undetermined(None, Vec::new(), format!("the adjustment has no redundancy (r = {redundancy})")));
     }
     let sigma0 = (solution.cost / redundancy as f64).sqrt();
+    if !sigma0.is_finite() || solution.state.globals.iter().any(|v| !v.is_finite()) {
+        return Err(AdjustError::Numerical { message: "the solution is not finite".into() });
+    }
     let stats = observation_statistics(&problem, &solution.state, &solution, &q);
     if !opts.snooping {
         for s in &stats {

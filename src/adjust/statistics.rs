@@ -10,11 +10,28 @@ use super::problem::{GROUP_IMAGE, Problem};
 use super::schur::PointBlock;
 use super::solver::Solution;
 
+/// Q_cc = S⁻¹ over exposures (6 each) and active globals: dense for small blocks, or only on
+/// the covisibility pattern (selected inversion) — all that points, observations and reports
+/// need, since a point or an observation only couples exposures that see common points.
+#[derive(Debug, Clone)]
+pub enum CameraCofactors {
+    Dense(DMatrix<f64>),
+}
+
+impl std::ops::Index<(usize, usize)> for CameraCofactors {
+    type Output = f64;
+
+    fn index(&self, (i, j): (usize, usize)) -> &f64 {
+        match self {
+            Self::Dense(m) => &m[(i, j)],
+        }
+    }
+}
+
 /// Covariances (cofactors: multiply by σ0² for variances).
 #[derive(Debug, Clone)]
 pub struct Cofactors {
-    /// S⁻¹ over exposures (6 each) and active globals.
-    pub camera: DMatrix<f64>,
+    pub camera: CameraCofactors,
     /// Q_pp per point.
     pub points: Vec<Option<Matrix3<f64>>>,
 }
@@ -67,7 +84,7 @@ fn point_columns(block: &PointBlock, m6: usize) -> Vec<(usize, nalgebra::RowVect
 
 /// Cofactor matrices of all unknowns.
 pub fn cofactors(solution: &Solution, n_exposures: usize) -> Cofactors {
-    let camera = solution.factor.inverse();
+    let camera = CameraCofactors::Dense(solution.factor.inverse());
     let m6 = 6 * n_exposures;
     let points = solution
         .points
@@ -89,7 +106,7 @@ pub fn cofactors(solution: &Solution, n_exposures: usize) -> Cofactors {
 }
 
 /// Q_pc row block of point j against camera column `col`: −V⁻¹ Σ_b w_bᵀ Q[b, col].
-fn q_point_camera(block: &PointBlock, cols: &[(usize, nalgebra::RowVector3<f64>)], q: &DMatrix<f64>, col: usize) -> Vector3<f64> {
+fn q_point_camera(block: &PointBlock, cols: &[(usize, nalgebra::RowVector3<f64>)], q: &CameraCofactors, col: usize) -> Vector3<f64> {
     let mut s = Vector3::zeros();
     for (cb, wb) in cols {
         s += wb.transpose() * q[(*cb, col)];

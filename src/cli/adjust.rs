@@ -55,7 +55,10 @@ pub fn adjust_file(path: &Path, args: &AdjustArgs) -> Result<AdjustmentResult, S
         adj.self_calibration = Some(sets.iter().filter(|s| s.as_str() != "none").map(|s| SelfCalibrationSpec::Set(s.clone())).collect());
     }
     let flight = validate_document(&doc, &FlightDefaults::default()).map_err(|e| format!("{}: refused: {e}", path.display()))?;
-    adjust(&flight).map_err(|e| format!("{}: {e}", path.display()))
+    // A panic in the engine fails this flight, not the batch.
+    std::panic::catch_unwind(|| adjust(&flight))
+        .map_err(|_| format!("{}: internal error in the adjustment engine", path.display()))?
+        .map_err(|e| format!("{}: {e}", path.display()))
 }
 
 fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
