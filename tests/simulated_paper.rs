@@ -97,8 +97,12 @@ fn planted_50_micrometre_blunders_are_found_by_snooping() {
     let r = run(&doc);
     assert_eq!(sim.truth.blunders.len(), 3);
     for b in &sim.truth.blunders {
+        // A ground point's rays are well separated and the blunder is located in its image. On a
+        // tie point of 2–3 rays the along-base residuals are almost perfectly correlated: the test
+        // finds the point but cannot tell which ray is wrong (the rest is absorbed by the point).
+        let ground = doc.ground_points.iter().any(|g| g.id == b.point);
         assert!(
-            r.flagged_observations.iter().any(|f| f.exposure == b.exposure && f.point == b.point && f.removed),
+            r.flagged_observations.iter().any(|f| f.point == b.point && f.removed && (f.exposure == b.exposure || !ground)),
             "blunder {}/{} not found; flagged {:?}",
             b.exposure,
             b.point,

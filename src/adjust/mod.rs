@@ -72,12 +72,15 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     }
 
     let mut flagged = Vec::new();
+    // Cofactors and observation statistics of the current solution, kept while it holds.
+    let mut cached: Option<(statistics::Cofactors, Vec<ObservationStatistic>)> = None;
     if opts.snooping {
         while flagged.len() < MAX_SNOOPED {
             let q = cofactors(&solution, flight.exposures.len());
             let stats = observation_statistics(&problem, &solution.state, &solution, &q);
             let Some((i, w)) = worst_image_observation(&stats) else { break };
             if w.abs() <= CRITICAL_W {
+                cached = Some((q, stats));
                 break;
             }
             problem.removed[i] = true;
@@ -115,7 +118,14 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
                 .map(|(g, v, s)| (g, v, s, if s > 0.0 { v / s } else { 0.0 }))
                 .filter(|(_, _, _, t)| t.abs() <= crit)
                 .min_by(|a, b| a.3.abs().total_cmp(&b.3.abs()));
-            let Some((g, v, s, t)) = weakest else { break };
+            let Some((g, v, s, t)) = weakest else {
+                if cached.is_none() {
+                    let stats = observation_statistics(&problem, &solution.state, &solution, &q);
+                    cached = Some((q, stats));
+                }
+                break;
+            };
+            cached = None;
             eliminated.push((g, v, s, t));
             problem.held[g] = true;
             let mut state = solution.state.clone();
@@ -125,7 +135,14 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         }
     }
 
-    let q = cofactors(&solution, flight.exposures.len());
+    let (q, stats) = match cached {
+        Some(c) => c,
+        None => {
+            let q = cofactors(&solution, flight.exposures.len());
+            let stats = observation_statistics(&problem, &solution.state, &solution, &q);
+            (q, stats)
+        }
+    };
     let redundancy = statistics::redundancy(&problem, &solution);
     if redundancy <= 0 {
         return Err(AdjustError::undetermined(None, Vec::new(), format!("the adjustment has no redundancy (r = {redundancy})")));
@@ -134,7 +151,6 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     if !sigma0.is_finite() || solution.state.globals.iter().any(|v| !v.is_finite()) {
         return Err(AdjustError::Numerical { message: "the solution is not finite".into() });
     }
-    let stats = observation_statistics(&problem, &solution.state, &solution, &q);
     if !opts.snooping {
         for s in &stats {
             if let (problem::GROUP_IMAGE, Some(i)) = (s.group, s.observation) {
