@@ -7,18 +7,38 @@ use nalgebra::{DMatrix, DVector};
 /// (the matrix is scaled to unit diagonal first, so pivots are in [0, 1]).
 pub const PIVOT_TOLERANCE: f64 = 1e-11;
 
-/// L·Lᵀ of D·A·D with D = diag(1/√a_ii).
+/// L·Lᵀ of D·A·D with D = diag(1/√a_ii); L stored row-major so that the inner products of
+/// the factorisation and the substitutions run over contiguous memory.
 #[derive(Debug, Clone)]
 pub struct DenseCholesky {
-    l: DMatrix<f64>,
-    scale: DVector<f64>,
+    n: usize,
+    l: Vec<f64>,
+    scale: Vec<f64>,
+}
+
+/// Inner product with four independent accumulators, so the compiler can vectorise it.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        for k in 0..4 {
+            acc[k] += a[4 * c + k] * b[4 * c + k];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for k in 4 * chunks..n {
+        s += a[k] * b[k];
+    }
+    s
 }
 
 impl DenseCholesky {
     /// Factors `a` (full symmetric). `Err(column)` names the first dependent column.
     pub fn factor(a: &DMatrix<f64>) -> Result<Self, usize> {
         let n = a.nrows();
-        let mut scale = DVector::zeros(n);
+        let mut scale = vec![0.0; n];
         for i in 0..n {
             let d = a[(i, i)];
             if !(d.is_finite() && d > 0.0) {
@@ -26,76 +46,85 @@ impl DenseCholesky {
             }
             scale[i] = 1.0 / d.sqrt();
         }
-        let mut l = DMatrix::zeros(n, n);
+        let mut l = vec![0.0; n * n];
         for j in 0..n {
-            for i in j..n {
-                l[(i, j)] = a[(i, j)] * scale[i] * scale[j];
+            // Row j of the scaled lower triangle (A is symmetric: read column j).
+            for k in 0..=j {
+                l[j * n + k] = a[(k, j)] * scale[j] * scale[k];
             }
         }
-        for j in 0..n {
-            let mut d = l[(j, j)];
-            for k in 0..j {
-                d -= l[(j, k)] * l[(j, k)];
+        for i in 0..n {
+            for j in 0..i {
+                let (ri, rj) = (i * n, j * n);
+                let s = l[ri + j] - dot(&l[ri..ri + j], &l[rj..rj + j]);
+                l[ri + j] = s / l[rj + j];
             }
+            let ri = i * n;
+            let d = l[ri + i] - dot(&l[ri..ri + i], &l[ri..ri + i]);
             if !(d.is_finite() && d > PIVOT_TOLERANCE) {
-                return Err(j);
+                return Err(i);
             }
-            let d = d.sqrt();
-            l[(j, j)] = d;
-            for i in j + 1..n {
-                let mut s = l[(i, j)];
-                for k in 0..j {
-                    s -= l[(i, k)] * l[(j, k)];
-                }
-                l[(i, j)] = s / d;
-            }
+            l[ri + i] = d.sqrt();
         }
-        Ok(Self { l, scale })
+        Ok(Self { n, l, scale })
     }
 
     pub fn dimension(&self) -> usize {
-        self.scale.len()
+        self.n
     }
 
     /// Solves A x = b.
     pub fn solve(&self, b: &DVector<f64>) -> DVector<f64> {
-        let n = self.dimension();
-        let mut y = b.component_mul(&self.scale);
+        let n = self.n;
+        let mut y: Vec<f64> = (0..n).map(|i| b[i] * self.scale[i]).collect();
         for i in 0..n {
-            let mut s = y[i];
-            for k in 0..i {
-                s -= self.l[(i, k)] * y[k];
-            }
-            y[i] = s / self.l[(i, i)];
+            let s = y[i] - dot(&self.l[i * n..i * n + i], &y[..i]);
+            y[i] = s / self.l[i * n + i];
         }
         for i in (0..n).rev() {
-            let mut s = y[i];
-            for k in i + 1..n {
-                s -= self.l[(k, i)] * y[k];
+            let yi = y[i] / self.l[i * n + i];
+            y[i] = yi;
+            for k in 0..i {
+                y[k] -= self.l[i * n + k] * yi;
             }
-            y[i] = s / self.l[(i, i)];
         }
-        y.component_mul(&self.scale)
+        DVector::from_fn(n, |i, _| y[i] * self.scale[i])
     }
 
-    /// A⁻¹ (dense).
+    /// A⁻¹ (dense): A = D⁻¹ L Lᵀ D⁻¹, so A⁻¹ = D L⁻ᵀ L⁻¹ D.
     pub fn inverse(&self) -> DMatrix<f64> {
-        let n = self.dimension();
-        // (D L Lᵀ D)⁻¹... A = D⁻¹ L Lᵀ D⁻¹, so A⁻¹ = D L⁻ᵀ L⁻¹ D.
-        let mut linv = DMatrix::<f64>::identity(n, n);
-        for c in 0..n {
-            for i in c..n {
-                let mut s = if i == c { 1.0 } else { 0.0 };
+        let n = self.n;
+        // M = L⁻¹, lower triangular, row-major.
+        let mut m = vec![0.0; n * n];
+        for i in 0..n {
+            m[i * n + i] = 1.0 / self.l[i * n + i];
+            for c in 0..i {
+                let mut s = 0.0;
                 for k in c..i {
-                    s -= self.l[(i, k)] * linv[(k, c)];
+                    s += self.l[i * n + k] * m[k * n + c];
                 }
-                linv[(i, c)] = s / self.l[(i, i)];
+                m[i * n + c] = -s / self.l[i * n + i];
             }
         }
-        let mut inv = linv.transpose() * &linv;
-        for i in 0..n {
-            for j in 0..n {
-                inv[(i, j)] *= self.scale[i] * self.scale[j];
+        // (Mᵀ M)_{ab} = Σ_{k ≥ max(a,b)} M[k][a] M[k][b].
+        let mut inv = DMatrix::zeros(n, n);
+        for k in 0..n {
+            let row = &m[k * n..k * n + k + 1];
+            for a in 0..=k {
+                let ma = row[a] * self.scale[a];
+                if ma == 0.0 {
+                    continue;
+                }
+                for b in 0..=a {
+                    inv[(a, b)] += ma * row[b];
+                }
+            }
+        }
+        for a in 0..n {
+            for b in 0..=a {
+                let v = inv[(a, b)] * self.scale[b];
+                inv[(a, b)] = v;
+                inv[(b, a)] = v;
             }
         }
         inv

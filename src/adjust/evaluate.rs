@@ -66,20 +66,47 @@ impl State {
     }
 }
 
-/// Linearises image observation `i` at `state`.
-pub fn image_row(problem: &Problem, state: &State, i: usize) -> ImageRow {
+/// Per exposure, what every observation of the image shares: R_P^L and its partials
+/// ∂R/∂(ω_B, φ_B, κ_B) = ∂R_B·ΔR and ∂R/∂(Δω, Δφ, Δκ) = R_B·∂ΔR.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub rotation: Matrix3<f64>,
+    pub d_body: [Matrix3<f64>; 3],
+    pub d_boresight: [Matrix3<f64>; 3],
+}
+
+/// The [`Frame`] of every exposure at `state`.
+pub fn frames(problem: &Problem, state: &State) -> Vec<Frame> {
+    let boresight = state.boresight(problem);
+    let r_bore = rotation(boresight);
+    let bore_partials = rotation_partials(boresight);
+    state
+        .body
+        .iter()
+        .map(|body| {
+            let r_body = rotation(*body);
+            let p = rotation_partials(*body);
+            Frame {
+                rotation: r_body * r_bore,
+                d_body: [p[0] * r_bore, p[1] * r_bore, p[2] * r_bore],
+                d_boresight: [r_body * bore_partials[0], r_body * bore_partials[1], r_body * bore_partials[2]],
+            }
+        })
+        .collect()
+}
+
+/// Linearises image observation `i` at `state` (`frames` from [`frames`] at the same state).
+pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -> ImageRow {
     let flight = problem.flight;
     let obs = &flight.observations[i];
     let cam = &flight.camera;
     let (e, j) = (obs.exposure, obs.point);
     let scale = 1.0 / (obs.sigma_mm * problem.variance_factors[GROUP_IMAGE].sqrt());
 
-    let boresight = state.boresight(problem);
-    let r_body = rotation(state.body[e]);
-    let r_bore = rotation(boresight);
-    let r = r_body * r_bore;
+    let frame = &frames[e];
+    let r = frame.rotation;
     let d = state.points[j] - state.centres[e];
-    let uvw = r.transpose() * d;
+    let uvw = r.tr_mul(&d);
     let c = cam.focal_length_mm;
     let pp = cam.principal_point_mm;
     let xbar = obs.xy_mm[0] - pp[0];
@@ -93,17 +120,15 @@ pub fn image_row(problem: &Problem, state: &State, i: usize) -> ImageRow {
     let j_point = dxy * rt; // d(xy)/d(point): 2×3
     let mut j_exposure = Matrix2x6::zeros();
     j_exposure.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-j_point));
-    let body_partials = rotation_partials(state.body[e]);
     for a in 0..3 {
-        let duvw = (body_partials[a] * r_bore).transpose() * d;
+        let duvw = frame.d_body[a].tr_mul(&d);
         j_exposure.fixed_view_mut::<2, 1>(0, 3 + a).copy_from(&(dxy * duvw));
     }
     let mut j_globals = [(0usize, Vector2::zeros()); MAX_IMAGE_GLOBALS];
     let mut n = 0;
     if let Some(b) = problem.boresight {
-        let bore_partials = rotation_partials(boresight);
         for a in 0..3 {
-            let duvw = (r_body * bore_partials[a]).transpose() * d;
+            let duvw = frame.d_boresight[a].tr_mul(&d);
             j_globals[n] = (b + a, dxy * duvw);
             n += 1;
         }

@@ -6,7 +6,7 @@
 use chrono::NaiveDate;
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use super::evaluate::{State, image_row, prior_rows};
+use super::evaluate::{State, frames, image_row, prior_rows};
 use super::problem::{Mode, Problem};
 use crate::flight::*;
 
@@ -125,7 +125,7 @@ fn unflatten(template: &State, x: &DVector<f64>) -> State {
 fn residuals(p: &Problem, s: &State) -> DVector<f64> {
     let mut r = Vec::new();
     for i in 0..p.flight.observations.len() {
-        r.extend(image_row(p, s, i).r.iter());
+        r.extend(image_row(p, s, &frames(p, s), i).r.iter());
     }
     for row in prior_rows(p, s) {
         r.extend(row.r.iter());
@@ -141,7 +141,7 @@ fn analytic(p: &Problem, s: &State) -> DMatrix<f64> {
     let mut rows: Vec<Vec<f64>> = Vec::new();
     for i in 0..p.flight.observations.len() {
         let o = &p.flight.observations[i];
-        let row = image_row(p, s, i);
+        let row = image_row(p, s, &frames(p, s), i);
         for k in 0..2 {
             let mut v = vec![0.0; n];
             for a in 0..6 {

@@ -5,11 +5,13 @@
 //! reduced system `S δc = bc − W V⁻¹ bp`, `S = U − W V⁻¹ Wᵀ`, and back-substitution
 //! `δp_j = V_j⁻¹ (bp_j − W_jᵀ δc)`.
 
-use std::collections::HashMap;
+use std::sync::Arc;
+
+use rustc_hash::FxHashMap;
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3};
 
-use super::evaluate::{State, image_row, prior_rows};
+use super::evaluate::{State, frames, image_row, prior_rows};
 use super::problem::Problem;
 
 /// The reduced camera system in block form: 6×6 exposure blocks on the covisibility pattern
@@ -19,7 +21,7 @@ pub struct ReducedSystem {
     pub n_exposures: usize,
     pub n_globals: usize,
     /// (e1, e2) with e1 ≥ e2 → index into `blocks`.
-    pub pattern: HashMap<(usize, usize), usize>,
+    pub pattern: Arc<Pattern>,
     pub blocks: Vec<Matrix6<f64>>,
     /// Row g (active global column), columns 6e..6e+6.
     pub border: DMatrix<f64>,
@@ -33,11 +35,11 @@ impl ReducedSystem {
         6 * self.n_exposures + self.n_globals
     }
 
-    fn new(pattern: &HashMap<(usize, usize), usize>, n_exposures: usize, n_globals: usize) -> Self {
+    fn new(pattern: &Arc<Pattern>, n_exposures: usize, n_globals: usize) -> Self {
         Self {
             n_exposures,
             n_globals,
-            pattern: pattern.clone(),
+            pattern: Arc::clone(pattern),
             blocks: vec![Matrix6::zeros(); pattern.len()],
             border: DMatrix::zeros(n_globals, 6 * n_exposures),
             global: DMatrix::zeros(n_globals, n_globals),
@@ -61,7 +63,7 @@ impl ReducedSystem {
         let n = self.dimension();
         let m6 = 6 * self.n_exposures;
         let mut s = DMatrix::zeros(n, n);
-        for (&(e1, e2), &k) in &self.pattern {
+        for (&(e1, e2), &k) in self.pattern.iter() {
             let b = &self.blocks[k];
             s.view_mut((6 * e1, 6 * e2), (6, 6)).copy_from(b);
             if e1 != e2 {
@@ -104,8 +106,8 @@ pub struct PointBlock {
 }
 
 /// The covisibility pattern: diagonal blocks and every pair of exposures that see one point.
-pub fn covisibility_pattern(problem: &Problem) -> HashMap<(usize, usize), usize> {
-    let mut pattern = HashMap::new();
+pub fn covisibility_pattern(problem: &Problem) -> Arc<Pattern> {
+    let mut pattern = Pattern::default();
     let n_exp = problem.flight.exposures.len();
     for e in 0..n_exp {
         let k = pattern.len();
@@ -122,15 +124,18 @@ pub fn covisibility_pattern(problem: &Problem) -> HashMap<(usize, usize), usize>
             }
         }
     }
-    pattern
+    Arc::new(pattern)
 }
+
+/// Exposure pairs (e1 ≥ e2) of the reduced system → block index.
+pub type Pattern = FxHashMap<(usize, usize), usize>;
 
 /// Linearises everything at `state`, applies LM damping `lambda` (N_ii·(1+λ)) and eliminates
 /// the points. Returns the reduced system, the per-point blocks and vᵀPv at `state`.
 pub fn assemble(
     problem: &Problem,
     state: &State,
-    pattern: &HashMap<(usize, usize), usize>,
+    pattern: &Arc<Pattern>,
     lambda: f64,
 ) -> (ReducedSystem, Vec<Option<PointBlock>>, f64) {
     let n_exp = problem.flight.exposures.len();
@@ -172,6 +177,7 @@ pub fn assemble(
     }
 
     // Image observations point by point, eliminating each point as soon as it is complete.
+    let frames = frames(problem, state);
     let mut blocks: Vec<Option<PointBlock>> = vec![None; n_points];
     for j in 0..n_points {
         if !problem.point_active(j) {
@@ -183,7 +189,7 @@ pub fn assemble(
             if problem.removed[i] {
                 continue;
             }
-            let row = image_row(problem, state, i);
+            let row = image_row(problem, state, &frames, i);
             cost += row.r.norm_squared();
             let e = problem.flight.observations[i].exposure;
             let jp = &row.j_point;

@@ -5,8 +5,6 @@
 //! tenfold per failure and shrinking tenfold per success. Converged when every update is below
 //! `STEP_TOLERANCE` of its parameter's scale 1/√N_ii, or vᵀPv stops changing.
 
-use std::collections::HashMap;
-
 use nalgebra::DVector;
 
 use super::AdjustError;
@@ -17,9 +15,9 @@ use super::result::IterationRecord;
 use super::schur::{PointBlock, ReducedSystem, assemble, back_substitute, covisibility_pattern};
 
 /// Largest update, in units of 1/√N_ii, still counted as converged.
-pub const STEP_TOLERANCE: f64 = 1e-6;
+pub const STEP_TOLERANCE: f64 = 5e-3;
 /// Relative change of vᵀPv still counted as converged.
-pub const COST_TOLERANCE: f64 = 1e-13;
+pub const COST_TOLERANCE: f64 = 1e-10;
 
 /// The converged adjustment with the undamped normal equations at the solution.
 #[derive(Debug, Clone)]
@@ -101,7 +99,7 @@ fn scaled_step(sys: &ReducedSystem, points: &[Option<PointBlock>], dc: &DVector<
 
 /// Runs the LM iteration from `initial`.
 pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError> {
-    let pattern: HashMap<(usize, usize), usize> = covisibility_pattern(problem);
+    let pattern = covisibility_pattern(problem);
     let max_iterations = problem.flight.options.max_iterations;
     let mut state = initial;
     let mut lambda = 0.0;
@@ -142,9 +140,16 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
                 return Err(AdjustError::Diverged { iterations, cost: current, message: "no step reduces vᵀPv even with strong damping".into() });
             }
         }
+        if converged && history.last().is_some_and(|h| h.damping == 0.0) {
+            // The last step was undamped and negligible: its normal equations (linearised a
+            // negligible step earlier) serve the statistics; vᵀPv is the one at `state`.
+            break;
+        }
         let (s, p, c) = assemble(problem, &state, &pattern, if converged { 0.0 } else { lambda });
         (sys, points) = (s, p);
-        current = c;
+        if !converged {
+            current = c;
+        }
         fac = factor(problem, &sys)?;
         if converged {
             break;

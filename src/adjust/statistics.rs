@@ -5,7 +5,7 @@
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
-use super::evaluate::{PriorRow, State, image_row, prior_rows};
+use super::evaluate::{PriorRow, State, frames, image_row, prior_rows};
 use super::problem::{GROUP_IMAGE, Problem};
 use super::schur::PointBlock;
 use super::solver::Solution;
@@ -120,6 +120,7 @@ pub fn observation_statistics(problem: &Problem, state: &State, solution: &Solut
     let m6 = 6 * n_exp;
     let (active, _) = problem.active_columns();
     let qc = &q.camera;
+    let frames = frames(problem, state);
     let mut out = Vec::new();
     for (j, block) in solution.points.iter().enumerate() {
         let Some(block) = block else { continue };
@@ -129,7 +130,7 @@ pub fn observation_statistics(problem: &Problem, state: &State, solution: &Solut
             if problem.removed[i] {
                 continue;
             }
-            let row = image_row(problem, state, i);
+            let row = image_row(problem, state, &frames, i);
             let e = problem.flight.observations[i].exposure;
             // Camera-side entries of this row: exposure 6 + active globals.
             let mut jc: Vec<(usize, nalgebra::Vector2<f64>)> = (0..6).map(|a| (6 * e + a, row.j_exposure.column(a).into_owned())).collect();
