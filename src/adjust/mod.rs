@@ -7,6 +7,7 @@
 //! `summary` (the result document).
 
 mod error;
+pub mod linear_solver;
 pub mod result;
 pub mod self_calibration;
 
@@ -18,5 +19,8 @@ use crate::flight::Flight;
 /// Adjusts one flight and computes its whole product (api-v1.md, "Adjustment result").
 pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     let _ = flight;
-    Err(AdjustError::Unsupported { pointer: None, message: "the engine is being built".into() })
+    Err(AdjustError::Unsupported {
+        pointer: None,
+        message: "the engine is being built".into(),
+    })
 }
