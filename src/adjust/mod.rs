@@ -13,6 +13,7 @@ mod eo_differences;
 mod error;
 pub mod evaluate;
 pub mod forward_intersection;
+pub mod linear_solver;
 pub mod problem;
 mod resection;
 pub mod result;
