@@ -2,11 +2,10 @@
 //! (seed paper, equations 1–4). Pure and synchronous: no tokio, no SQL, no HTTP.
 //!
 //! Reading order: `rotation` → `collinearity` → `self_calibration` → `problem` (the unknowns)
-//! → `evaluate` (residuals and Jacobians) → `schur` (point elimination) → `cholesky` →
+//! → `evaluate` (residuals and Jacobians) → `schur` (point elimination) → `linear_solver`, `reduced_factor` →
 //! `solver` (Levenberg–Marquardt) → `statistics` → `snooping`, `significance`,
 //! `variance_components` → `forward_intersection`, `eo_differences` → `summary`.
 
-mod cholesky;
 pub mod collinearity;
 mod determinability;
 mod eo_differences;
@@ -15,6 +14,7 @@ pub mod evaluate;
 pub mod forward_intersection;
 pub mod linear_solver;
 pub mod problem;
+mod reduced_factor;
 mod resection;
 pub mod result;
 pub mod rotation;
@@ -51,7 +51,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
 
     if opts.variance_components {
         for _ in 0..10 {
-            let q = cofactors(&solution, flight.exposures.len());
+            let q = cofactors(&solution, flight.exposures.len())?;
             let stats = observation_statistics(&problem, &solution.state, &solution, &q);
             let sums = group_sums(&stats);
             let mut done = true;
@@ -77,7 +77,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     let mut cached: Option<(statistics::Cofactors, Vec<ObservationStatistic>)> = None;
     if opts.snooping {
         while flagged.len() < MAX_SNOOPED {
-            let q = cofactors(&solution, flight.exposures.len());
+            let q = cofactors(&solution, flight.exposures.len())?;
             let stats = observation_statistics(&problem, &solution.state, &solution, &q);
             let Some((i, w)) = worst_image_observation(&stats) else { break };
             if w.abs() <= CRITICAL_W {
@@ -107,7 +107,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     let mut eliminated: Vec<(usize, f64, f64, f64)> = Vec::new();
     if opts.eliminate_insignificant {
         loop {
-            let q = cofactors(&solution, flight.exposures.len());
+            let q = cofactors(&solution, flight.exposures.len())?;
             let r = statistics::redundancy(&problem, &solution);
             let sigma0 = (solution.cost / r.max(1) as f64).sqrt();
             let stats: Vec<ObservationStatistic> = Vec::new();
@@ -139,7 +139,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     let (q, stats) = match cached {
         Some(c) => c,
         None => {
-            let q = cofactors(&solution, flight.exposures.len());
+            let q = cofactors(&solution, flight.exposures.len())?;
             let stats = observation_statistics(&problem, &solution.state, &solution, &q);
             (q, stats)
         }

@@ -8,7 +8,7 @@
 use nalgebra::DVector;
 
 use super::AdjustError;
-use super::cholesky::DenseCholesky;
+use super::reduced_factor::{FactorError, ReducedFactor};
 use super::evaluate::{State, cost};
 use super::problem::Problem;
 use super::result::IterationRecord;
@@ -20,7 +20,7 @@ pub const STEP_TOLERANCE: f64 = 5e-3;
 pub const COST_TOLERANCE: f64 = 1e-10;
 
 /// The converged adjustment with the undamped normal equations at the solution.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Solution {
     pub state: State,
     pub cost: f64,
@@ -32,7 +32,7 @@ pub struct Solution {
     pub history: Vec<IterationRecord>,
     pub system: ReducedSystem,
     pub points: Vec<Option<PointBlock>>,
-    pub factor: DenseCholesky,
+    pub factor: ReducedFactor,
 }
 
 /// Human name of reduced-system column `col`.
@@ -49,15 +49,22 @@ pub fn column_name(problem: &Problem, col: usize) -> String {
     problem.globals[index].name.clone()
 }
 
-fn factor(problem: &Problem, sys: &ReducedSystem) -> Result<DenseCholesky, AdjustError> {
-    DenseCholesky::factor(&sys.to_dense()).map_err(|col| {
-        let name = column_name(problem, col);
-        AdjustError::undetermined(
-            None,
-            vec![name.clone()],
-            format!("the normal equations are singular at {name}: the data cannot separate it from the other unknowns"),
-        )
-    })
+fn factor(problem: &Problem, fac: &mut ReducedFactor, sys: &ReducedSystem) -> Result<(), AdjustError> {
+    fac.factor(sys).map_err(|e| factor_error(problem, e))
+}
+
+fn factor_error(problem: &Problem, e: FactorError) -> AdjustError {
+    match e {
+        FactorError::Undetermined(col) => {
+            let name = column_name(problem, col);
+            AdjustError::undetermined(
+                None,
+                vec![name.clone()],
+                format!("the normal equations are singular at {name}: the data cannot separate it from the other unknowns"),
+            )
+        }
+        FactorError::Numerical(message) => AdjustError::Numerical { message },
+    }
 }
 
 fn apply(problem: &Problem, state: &State, dc: &DVector<f64>, dp: &[nalgebra::Vector3<f64>]) -> State {
@@ -110,14 +117,15 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
         return Err(AdjustError::Numerical { message: "the residuals at the initial values are not finite".into() });
     }
     // Undamped first factorisation: a singular system is a refusal, not something to damp away.
-    let mut fac = factor(problem, &sys)?;
+    let mut fac = ReducedFactor::new(&pattern, sys.n_exposures, sys.n_globals).map_err(|e| factor_error(problem, e))?;
+    factor(problem, &mut fac, &sys)?;
     let mut reason = String::from("iteration limit");
     let mut measured = f64::NAN;
     let mut threshold = f64::NAN;
     let mut converged = false;
     while iterations < max_iterations {
         iterations += 1;
-        let dc = fac.solve(&sys.rhs);
+        let dc = fac.solve(&sys.rhs).map_err(|e| factor_error(problem, e))?;
         let dp = back_substitute(&points, &dc, problem.flight.exposures.len());
         let step = scaled_step(&sys, &points, &dc, &dp);
         let candidate = apply(problem, &state, &dc, &dp);
@@ -150,7 +158,7 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
         if !converged {
             current = c;
         }
-        fac = factor(problem, &sys)?;
+        factor(problem, &mut fac, &sys)?;
         if converged {
             break;
         }

@@ -8,25 +8,8 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 use super::evaluate::{PriorRow, State, frames, image_row, prior_rows};
 use super::problem::{GROUP_IMAGE, Problem};
 use super::schur::PointBlock;
+use super::reduced_factor::CameraCofactors;
 use super::solver::Solution;
-
-/// Q_cc = S⁻¹ over exposures (6 each) and active globals: dense for small blocks, or only on
-/// the covisibility pattern (selected inversion) — all that points, observations and reports
-/// need, since a point or an observation only couples exposures that see common points.
-#[derive(Debug, Clone)]
-pub enum CameraCofactors {
-    Dense(DMatrix<f64>),
-}
-
-impl std::ops::Index<(usize, usize)> for CameraCofactors {
-    type Output = f64;
-
-    fn index(&self, (i, j): (usize, usize)) -> &f64 {
-        match self {
-            Self::Dense(m) => &m[(i, j)],
-        }
-    }
-}
 
 /// Covariances (cofactors: multiply by σ0² for variances).
 #[derive(Debug, Clone)]
@@ -83,8 +66,8 @@ fn point_columns(block: &PointBlock, m6: usize) -> Vec<(usize, nalgebra::RowVect
 }
 
 /// Cofactor matrices of all unknowns.
-pub fn cofactors(solution: &Solution, n_exposures: usize) -> Cofactors {
-    let camera = CameraCofactors::Dense(solution.factor.inverse());
+pub fn cofactors(solution: &Solution, n_exposures: usize) -> Result<Cofactors, super::AdjustError> {
+    let camera = solution.factor.cofactors().map_err(|e| super::AdjustError::Numerical { message: format!("covariance: {e:?}") })?;
     let m6 = 6 * n_exposures;
     let points = solution
         .points
@@ -102,7 +85,7 @@ pub fn cofactors(solution: &Solution, n_exposures: usize) -> Cofactors {
             })
         })
         .collect();
-    Cofactors { camera, points }
+    Ok(Cofactors { camera, points })
 }
 
 /// Q_pc row block of point j against camera column `col`: −V⁻¹ Σ_b w_bᵀ Q[b, col].

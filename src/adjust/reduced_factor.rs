@@ -1,0 +1,131 @@
+//! The reduced camera system handed to the linear solver: the block pattern (exposures 6 each,
+//! the active globals as one dense block coupled to every exposure), refilled from the
+//! assembled [`ReducedSystem`] each iteration and factored with the symbolic analysis reused.
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector};
+
+use super::linear_solver::{BlockPattern, LinearSolverError, SolverKind, SolverOptions, SpdSolver};
+use super::schur::{Pattern, ReducedSystem};
+
+/// Factorisation of S on a fixed pattern.
+#[derive(Debug)]
+pub struct ReducedFactor {
+    blocks: Arc<BlockPattern>,
+    solver: SpdSolver,
+    values: Vec<f64>,
+    n_exposures: usize,
+    n_globals: usize,
+}
+
+/// Q_cc = S⁻¹ over exposures (6 each) and active globals: dense for small blocks, or only on
+/// the covisibility pattern (selected inversion) — all that points, observations and reports
+/// need, since a point or an observation only couples exposures that see common points.
+#[derive(Debug, Clone)]
+pub enum CameraCofactors {
+    Dense(DMatrix<f64>),
+    Pattern { blocks: Arc<BlockPattern>, values: Vec<f64> },
+}
+
+const ZERO: f64 = 0.0;
+
+impl std::ops::Index<(usize, usize)> for CameraCofactors {
+    type Output = f64;
+
+    fn index(&self, (i, j): (usize, usize)) -> &f64 {
+        match self {
+            Self::Dense(m) => &m[(i, j)],
+            Self::Pattern { blocks, values } => {
+                let (r, c) = if i >= j { (i, j) } else { (j, i) };
+                blocks.pattern().slot(r, c).map_or(&ZERO, |s| &values[s])
+            }
+        }
+    }
+}
+
+/// Why a factorisation failed: the first undetermined column, or a numerical failure.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FactorError {
+    Undetermined(usize),
+    Numerical(String),
+}
+
+impl From<LinearSolverError> for FactorError {
+    fn from(e: LinearSolverError) -> Self {
+        match e {
+            LinearSolverError::NotPositiveDefinite { column, .. } | LinearSolverError::NonFinite { column } => Self::Undetermined(column),
+            other => Self::Numerical(other.to_string()),
+        }
+    }
+}
+
+impl ReducedFactor {
+    /// Analyses the pattern of exposure pairs plus the dense global border.
+    pub fn new(pattern: &Pattern, n_exposures: usize, n_globals: usize) -> Result<Self, FactorError> {
+        let mut sizes = vec![6; n_exposures];
+        let mut pairs: Vec<(usize, usize)> = pattern.keys().copied().collect();
+        if n_globals > 0 {
+            sizes.push(n_globals);
+            pairs.extend((0..n_exposures).map(|e| (n_exposures, e)));
+        }
+        let blocks = BlockPattern::new(&sizes, pairs)?;
+        let solver = SpdSolver::new(blocks.pattern(), SolverOptions::default())?;
+        let values = vec![0.0; blocks.pattern().nnz()];
+        Ok(Self { blocks: Arc::new(blocks), solver, values, n_exposures, n_globals })
+    }
+
+    /// Whether the sparse backend is in use.
+    pub fn is_sparse(&self) -> bool {
+        self.solver.kind() == SolverKind::Sparse
+    }
+
+    /// Copies S into the pattern and factors it.
+    pub fn factor(&mut self, sys: &ReducedSystem) -> Result<(), FactorError> {
+        self.values.iter_mut().for_each(|v| *v = 0.0);
+        let missing = |bi, bj| FactorError::Numerical(format!("block ({bi}, {bj}) missing from the pattern"));
+        for (&(e1, e2), &k) in sys.pattern.iter() {
+            let id = self.blocks.pair(e1, e2).ok_or_else(|| missing(e1, e2))?;
+            self.blocks.add_block(&mut self.values, id, sys.blocks[k].as_slice());
+        }
+        let g = self.n_globals;
+        if g > 0 {
+            let m = self.n_exposures;
+            let mut buf = vec![0.0; 6 * g];
+            for e in 0..m {
+                // Rows of the global block × columns of exposure e, column-major.
+                for c in 0..6 {
+                    for r in 0..g {
+                        buf[c * g + r] = sys.border[(r, 6 * e + c)];
+                    }
+                }
+                let id = self.blocks.pair(m, e).ok_or_else(|| missing(m, e))?;
+                self.blocks.add_block(&mut self.values, id, &buf);
+            }
+            let id = self.blocks.pair(m, m).ok_or_else(|| missing(m, m))?;
+            self.blocks.add_block(&mut self.values, id, sys.global.as_slice());
+        }
+        self.solver.factor(&self.values)?;
+        Ok(())
+    }
+
+    /// S⁻¹ b.
+    pub fn solve(&self, b: &DVector<f64>) -> Result<DVector<f64>, FactorError> {
+        let mut x: Vec<f64> = b.iter().copied().collect();
+        self.solver.solve_in_place(&mut x)?;
+        Ok(DVector::from_vec(x))
+    }
+
+    /// The cofactors Q_cc = S⁻¹ the statistics need.
+    pub fn cofactors(&self) -> Result<CameraCofactors, FactorError> {
+        let n = self.solver.dim();
+        if self.is_sparse() {
+            let mut values = vec![0.0; self.values.len()];
+            self.solver.inverse_on_pattern(&mut values)?;
+            Ok(CameraCofactors::Pattern { blocks: Arc::clone(&self.blocks), values })
+        } else {
+            let dense = self.solver.dense_inverse()?;
+            Ok(CameraCofactors::Dense(DMatrix::from_vec(n, n, dense)))
+        }
+    }
+}
