@@ -10,8 +10,8 @@ use anyhow::{Context, bail};
 
 use crate::flight::{FlightDefaults, GroupMode, validate_document};
 use crate::simulate::{
-    BlockOptions, CameraModel, GnssInsNoise, NoiseScale, PaperOptions, SimulatedFlight, StripDirection,
-    block, paper_days,
+    BlockOptions, CameraModel, GnssInsNoise, NoiseScale, PaperOptions, SimulatedFlight,
+    StripDirection, block, paper_days,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -144,7 +144,8 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         }
         Scenario::Block => vec![block(&block_options(args, camera), args.seed)],
     };
-    fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     for flight in &flights {
         write_flight(&args.out, flight)?;
     }
@@ -158,7 +159,15 @@ fn paper_options(args: &SimulateArgs, camera: Option<CameraModel>) -> anyhow::Re
         o.camera = c;
     }
     if let Some(n) = args.strips {
-        o.strips = (0..n).map(|s| if s % 2 == 0 { StripDirection::East } else { StripDirection::West }).collect();
+        o.strips = (0..n)
+            .map(|s| {
+                if s % 2 == 0 {
+                    StripDirection::East
+                } else {
+                    StripDirection::West
+                }
+            })
+            .collect();
     }
     if let Some(d) = &args.directions {
         if d.is_empty() {
@@ -182,7 +191,10 @@ fn paper_options(args: &SimulateArgs, camera: Option<CameraModel>) -> anyhow::Re
     o.noise_scale = args.noise_scale.map_or(o.noise_scale, NoiseScale::uniform);
     o.installation = args.installation.clone().unwrap_or(o.installation);
     if args.fixed_gnss_ins_noise {
-        o.gnss_ins_noise = GnssInsNoise::Fixed { position_m: [0.1; 3], attitude_gon: [0.005; 3] };
+        o.gnss_ins_noise = GnssInsNoise::Fixed {
+            position_m: [0.1; 3],
+            attitude_gon: [0.005; 3],
+        };
     }
     o.kappa_jump = !args.no_kappa_jump;
     if let Some(d) = args.deformation_um {
@@ -228,14 +240,28 @@ fn write_flight(dir: &Path, flight: &SimulatedFlight) -> anyhow::Result<()> {
     validate_document(doc, &FlightDefaults::default())
         .map_err(|e| anyhow::anyhow!("simulated flight {} is not valid: {e}", doc.flight_id))?;
     let pretty = doc.observations.len() <= 20_000;
-    write_json(&dir.join(format!("{}.flight.json", doc.flight_id)), doc, pretty)?;
-    write_json(&dir.join(format!("{}.truth.json", doc.flight_id)), &flight.truth, pretty)
+    write_json(
+        &dir.join(format!("{}.flight.json", doc.flight_id)),
+        doc,
+        pretty,
+    )?;
+    write_json(
+        &dir.join(format!("{}.truth.json", doc.flight_id)),
+        &flight.truth,
+        pretty,
+    )
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T, pretty: bool) -> anyhow::Result<()> {
-    let file = fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let file =
+        fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut out = BufWriter::new(file);
-    let written = if pretty { serde_json::to_writer_pretty(&mut out, value) } else { serde_json::to_writer(&mut out, value) };
+    let written = if pretty {
+        serde_json::to_writer_pretty(&mut out, value)
+    } else {
+        serde_json::to_writer(&mut out, value)
+    };
     written.with_context(|| format!("cannot write {}", path.display()))?;
-    out.flush().with_context(|| format!("cannot write {}", path.display()))
+    out.flush()
+        .with_context(|| format!("cannot write {}", path.display()))
 }

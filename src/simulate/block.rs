@@ -80,7 +80,7 @@ pub fn block(options: &BlockOptions, seed: u64) -> SimulatedFlight {
     let gon = AngleUnit::Gon.to_rad();
     let mut rng = stream(seed, 1 << 40);
     let io = options.camera.interior_orientation();
-    let scale_m = options.gsd_m / (options.pixel_um / 1000.0) / 1000.0; // ground m per image mm
+    let scale_m = options.gsd_m / (options.pixel_um / 1000.0); // ground metres per image mm
     let height = io.focal_length_mm * scale_m;
     let [along_mm, across_mm] = io.format_mm;
     let base = (1.0 - options.forward_overlap) * along_mm * scale_m;
@@ -105,8 +105,16 @@ pub fn block(options: &BlockOptions, seed: u64) -> SimulatedFlight {
                 id: format!("{}{:0width$}", s + 1, k + 1),
                 strip: (s + 1).to_string(),
                 time_s: time,
-                centre: Vector3::new(xy[0], xy[1], terrain(xy[0], xy[1]) + height + gauss(&mut rng, 2.0)),
-                body_rad: [gauss(&mut rng, 0.3 * gon), gauss(&mut rng, 0.3 * gon), kappa + gauss(&mut rng, 0.3 * gon)],
+                centre: Vector3::new(
+                    xy[0],
+                    xy[1],
+                    terrain(xy[0], xy[1]) + height + gauss(&mut rng, 2.0),
+                ),
+                body_rad: [
+                    gauss(&mut rng, 0.3 * gon),
+                    gauss(&mut rng, 0.3 * gon),
+                    kappa + gauss(&mut rng, 0.3 * gon),
+                ],
             });
             time += base / 70.0;
         }
@@ -115,18 +123,38 @@ pub fn block(options: &BlockOptions, seed: u64) -> SimulatedFlight {
 
     // Tie points uniform over the covered area, as many as give the requested rays per image.
     let (foot_x, foot_y) = (along_mm * scale_m, across_mm * scale_m);
-    let x_range = (origin.x - 0.5 * foot_x, origin.x + (ni - 1) as f64 * base + 0.5 * foot_x);
-    let y_range = (origin.y - 0.5 * foot_y, origin.y + (ns - 1) as f64 * spacing + 0.5 * foot_y);
+    let x_range = (
+        origin.x - 0.5 * foot_x,
+        origin.x + (ni - 1) as f64 * base + 0.5 * foot_x,
+    );
+    let y_range = (
+        origin.y - 0.5 * foot_y,
+        origin.y + (ns - 1) as f64 * spacing + 0.5 * foot_y,
+    );
     let area = (x_range.1 - x_range.0) * (y_range.1 - y_range.0);
-    let count = (options.tie_observations_per_image as f64 * area / (foot_x * foot_y)).round() as usize;
+    let count =
+        (options.tie_observations_per_image as f64 * area / (foot_x * foot_y)).round() as usize;
     let mut points = Vec::with_capacity(count + options.control_points);
-    for (k, (x, y)) in control_layout(options.control_points, x_range, y_range, foot_x, foot_y).into_iter().enumerate() {
+    for (k, (x, y)) in control_layout(options.control_points, x_range, y_range, foot_x, foot_y)
+        .into_iter()
+        .enumerate()
+    {
         let xyz = Vector3::new(x, y, terrain(x, y));
-        let noise = gauss3(&mut rng, options.ground_sigma_m.map(|s| s * options.noise_scale.ground));
-        let check = (0..options.check_points.min(options.control_points)).any(|j| j * options.control_points / options.check_points.max(1) == k);
+        let noise = gauss3(
+            &mut rng,
+            options
+                .ground_sigma_m
+                .map(|s| s * options.noise_scale.ground),
+        );
+        let check = (0..options.check_points.min(options.control_points))
+            .any(|j| j * options.control_points / options.check_points.max(1) == k);
         points.push(ScenePoint {
             id: format!("GCP{:02}", k + 1),
-            role: if check { TruthRole::Check } else { TruthRole::Control },
+            role: if check {
+                TruthRole::Check
+            } else {
+                TruthRole::Control
+            },
             xyz,
             surveyed: [x + noise[0], y + noise[1], xyz.z + noise[2]],
             strip: None,
@@ -136,7 +164,13 @@ pub fn block(options: &BlockOptions, seed: u64) -> SimulatedFlight {
         let x = uniform(&mut rng, x_range.0, x_range.1);
         let y = uniform(&mut rng, y_range.0, y_range.1);
         let xyz = Vector3::new(x, y, terrain(x, y));
-        points.push(ScenePoint { id: format!("T{t:06}"), role: TruthRole::Tie, xyz, surveyed: [x, y, xyz.z], strip: None });
+        points.push(ScenePoint {
+            id: format!("T{t:06}"),
+            role: TruthRole::Tie,
+            xyz,
+            surveyed: [x, y, xyz.z],
+            strip: None,
+        });
     }
 
     // Only the exposures of the neighbouring cells can see a point (a footprint spans 2.5 bases).
@@ -156,7 +190,11 @@ pub fn block(options: &BlockOptions, seed: u64) -> SimulatedFlight {
     let offsets = options.position_offset_m.iter().any(|v| *v != 0.0);
     let planting = Planting {
         boresight_rad: options.boresight_gon.map(|a| a * gon),
-        position_offsets: if offsets { vec![("block".into(), options.position_offset_m)] } else { Vec::new() },
+        position_offsets: if offsets {
+            vec![("block".into(), options.position_offset_m)]
+        } else {
+            Vec::new()
+        },
         position_drifts: Vec::new(),
         attitude_strip_offsets_rad: Vec::new(),
         attitude_drifts_rad: Vec::new(),
@@ -164,7 +202,9 @@ pub fn block(options: &BlockOptions, seed: u64) -> SimulatedFlight {
             image_sigma_mm: options.image_sigma_mm * options.noise_scale.image,
             gnss_sigma_m: options.gnss_sigma_m.map(|s| s * options.noise_scale.gnss),
             ins_sigma,
-            ground_sigma_m: options.ground_sigma_m.map(|s| s * options.noise_scale.ground),
+            ground_sigma_m: options
+                .ground_sigma_m
+                .map(|s| s * options.noise_scale.ground),
         },
         ins_sigma_rad: ins_sigma.map(|s| s * gon),
         blunder_count: options.blunders,
@@ -182,17 +222,29 @@ pub fn block(options: &BlockOptions, seed: u64) -> SimulatedFlight {
         sigma_ground_m: options.ground_sigma_m,
         adjustment: AdjustmentDocument {
             self_calibration: Some(Vec::new()),
-            position_offsets: Some(if offsets { GroupMode::Block } else { GroupMode::None }),
+            position_offsets: Some(if offsets {
+                GroupMode::Block
+            } else {
+                GroupMode::None
+            }),
             boresight: Some(BoresightMode::Estimate),
             ..AdjustmentDocument::default()
         },
     };
-    assemble(header, &io, &exposures, points, &planting, candidates, &mut rng)
+    assemble(
+        header, &io, &exposures, points, &planting, candidates, &mut rng,
+    )
 }
 
 /// GCPs on a near-square grid over the block, inset by a quarter footprint from its edges
 /// (corners, edge midpoints and centre for nine).
-fn control_layout(count: usize, x: (f64, f64), y: (f64, f64), foot_x: f64, foot_y: f64) -> Vec<(f64, f64)> {
+fn control_layout(
+    count: usize,
+    x: (f64, f64),
+    y: (f64, f64),
+    foot_x: f64,
+    foot_y: f64,
+) -> Vec<(f64, f64)> {
     if count == 0 {
         return Vec::new();
     }
@@ -200,6 +252,14 @@ fn control_layout(count: usize, x: (f64, f64), y: (f64, f64), foot_x: f64, foot_
     let rows = count.div_ceil(cols);
     let (x0, x1) = (x.0 + 0.75 * foot_x, x.1 - 0.75 * foot_x);
     let (y0, y1) = (y.0 + 0.75 * foot_y, y.1 - 0.75 * foot_y);
-    let at = |lo: f64, hi: f64, k: usize, n: usize| if n <= 1 { 0.5 * (lo + hi) } else { lo + (hi - lo) * k as f64 / (n - 1) as f64 };
-    (0..count).map(|k| (at(x0, x1, k % cols, cols), at(y0, y1, k / cols, rows))).collect()
+    let at = |lo: f64, hi: f64, k: usize, n: usize| {
+        if n <= 1 {
+            0.5 * (lo + hi)
+        } else {
+            lo + (hi - lo) * k as f64 / (n - 1) as f64
+        }
+    };
+    (0..count)
+        .map(|k| (at(x0, x1, k % cols, cols), at(y0, y1, k / cols, rows)))
+        .collect()
 }

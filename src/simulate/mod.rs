@@ -115,7 +115,12 @@ pub struct NoiseScale {
 
 impl NoiseScale {
     pub fn uniform(factor: f64) -> Self {
-        Self { image: factor, gnss: factor, ins: factor, ground: factor }
+        Self {
+            image: factor,
+            gnss: factor,
+            ins: factor,
+            ground: factor,
+        }
     }
 }
 

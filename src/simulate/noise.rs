@@ -7,7 +7,10 @@ use rand_distr::StandardNormal;
 /// An independent stream for (`seed`, `stream`): day k of a series is the same whether 3 or 30
 /// days are asked for. SplitMix64 decorrelates neighbouring seeds before ChaCha sees them.
 pub fn stream(seed: u64, stream: u64) -> StdRng {
-    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0xD1B5_4A32_D192_ED03);
+    let mut z = seed
+        ^ stream
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(0xD1B5_4A32_D192_ED03);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     StdRng::seed_from_u64(z ^ (z >> 31))
@@ -25,7 +28,11 @@ pub fn gauss(rng: &mut StdRng, sigma: f64) -> f64 {
 
 /// Three independent draws with per-axis σ.
 pub fn gauss3(rng: &mut StdRng, sigma: [f64; 3]) -> [f64; 3] {
-    [gauss(rng, sigma[0]), gauss(rng, sigma[1]), gauss(rng, sigma[2])]
+    [
+        gauss(rng, sigma[0]),
+        gauss(rng, sigma[1]),
+        gauss(rng, sigma[2]),
+    ]
 }
 
 /// Uniform in [lo, hi).
@@ -38,7 +45,12 @@ pub fn uniform(rng: &mut StdRng, lo: f64, hi: f64) -> f64 {
 
 /// Picks `count` distinct indices of `0..n`, preferring those with `preferred(i)` (a blunder in
 /// a point seen three or more times is what snooping can localise); fewer if `n` is smaller.
-pub fn pick_distinct(rng: &mut StdRng, n: usize, count: usize, preferred: impl Fn(usize) -> bool) -> Vec<usize> {
+pub fn pick_distinct(
+    rng: &mut StdRng,
+    n: usize,
+    count: usize,
+    preferred: impl Fn(usize) -> bool,
+) -> Vec<usize> {
     let mut first: Vec<usize> = (0..n).filter(|&i| preferred(i)).collect();
     let mut rest: Vec<usize> = (0..n).filter(|&i| !preferred(i)).collect();
     let mut out = Vec::with_capacity(count.min(n));
@@ -73,7 +85,10 @@ mod tests {
         let v: Vec<f64> = (0..n).map(|_| gauss(&mut r, 0.3)).collect();
         let mean = v.iter().sum::<f64>() / n as f64;
         let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
-        assert!(mean.abs() < 0.01 && (std / 0.3 - 1.0).abs() < 0.03, "{mean} {std}");
+        assert!(
+            mean.abs() < 0.01 && (std / 0.3 - 1.0).abs() < 0.03,
+            "{mean} {std}"
+        );
     }
 
     #[test]

@@ -22,20 +22,70 @@ pub struct PaperDay {
     pub boresight_gon: [f64; 3],
 }
 
-const fn row(day: &'static str, std_pos_m: [f64; 3], std_att_gon: [f64; 3], boresight_gon: [f64; 3]) -> PaperDay {
-    PaperDay { day, std_pos_m, std_att_gon, boresight_gon }
+const fn row(
+    day: &'static str,
+    std_pos_m: [f64; 3],
+    std_att_gon: [f64; 3],
+    boresight_gon: [f64; 3],
+) -> PaperDay {
+    PaperDay {
+        day,
+        std_pos_m,
+        std_att_gon,
+        boresight_gon,
+    }
 }
 
 /// The eight complete normal-angle calibration days.
 pub const PAPER_DAYS: [PaperDay; 8] = [
-    row("2001-01-29", [0.183, 0.233, 0.148], [0.0079, 0.0053, 0.0086], [0.4851, 0.0702, -0.1349]),
-    row("2001-01-31", [0.151, 0.357, 0.077], [0.0066, 0.0079, 0.0053], [0.4805, 0.0656, -0.1278]),
-    row("2001-02-05", [0.274, 0.252, 0.103], [0.0021, 0.0066, 0.0109], [0.4882, 0.0607, -0.1124]),
-    row("2001-02-18", [0.197, 0.156, 0.118], [0.0058, 0.0034, 0.0226], [0.4880, 0.0617, -0.1431]),
-    row("2001-02-19", [0.090, 0.130, 0.050], [0.0052, 0.0051, 0.0439], [0.4782, 0.0689, -0.1207]),
-    row("2001-02-21", [0.226, 0.199, 0.135], [0.0029, 0.0061, 0.0052], [0.4901, 0.0563, -0.1289]),
-    row("2001-02-24", [0.223, 0.123, 0.184], [0.0029, 0.0059, 0.0069], [0.4870, 0.0629, -0.1328]),
-    row("2001-03-12", [0.136, 0.183, 0.122], [0.0051, 0.0051, 0.0076], [0.4900, 0.0557, -0.1348]),
+    row(
+        "2001-01-29",
+        [0.183, 0.233, 0.148],
+        [0.0079, 0.0053, 0.0086],
+        [0.4851, 0.0702, -0.1349],
+    ),
+    row(
+        "2001-01-31",
+        [0.151, 0.357, 0.077],
+        [0.0066, 0.0079, 0.0053],
+        [0.4805, 0.0656, -0.1278],
+    ),
+    row(
+        "2001-02-05",
+        [0.274, 0.252, 0.103],
+        [0.0021, 0.0066, 0.0109],
+        [0.4882, 0.0607, -0.1124],
+    ),
+    row(
+        "2001-02-18",
+        [0.197, 0.156, 0.118],
+        [0.0058, 0.0034, 0.0226],
+        [0.4880, 0.0617, -0.1431],
+    ),
+    row(
+        "2001-02-19",
+        [0.090, 0.130, 0.050],
+        [0.0052, 0.0051, 0.0439],
+        [0.4782, 0.0689, -0.1207],
+    ),
+    row(
+        "2001-02-21",
+        [0.226, 0.199, 0.135],
+        [0.0029, 0.0061, 0.0052],
+        [0.4901, 0.0563, -0.1289],
+    ),
+    row(
+        "2001-02-24",
+        [0.223, 0.123, 0.184],
+        [0.0029, 0.0059, 0.0069],
+        [0.4870, 0.0629, -0.1328],
+    ),
+    row(
+        "2001-03-12",
+        [0.136, 0.183, 0.122],
+        [0.0051, 0.0051, 0.0076],
+        [0.4900, 0.0557, -0.1348],
+    ),
 ];
 
 /// Index of 18 February, the day with the strip-dependent κ offset (the paper's figure 6).
@@ -79,7 +129,10 @@ pub enum GnssInsNoise {
     /// Tables 2 and 3 per day; documents state the paper's assumed 0.1 m / 0.005 gon.
     PaperPerDay,
     /// The same sigmas every day, stated as the documents' a priori values too (σ0 ≈ 1).
-    Fixed { position_m: [f64; 3], attitude_gon: [f64; 3] },
+    Fixed {
+        position_m: [f64; 3],
+        attitude_gon: [f64; 3],
+    },
 }
 
 /// The paper's configuration by default; every field may be changed to plan other flights.
@@ -155,7 +208,9 @@ fn day_name(k: usize) -> String {
         Some(row) => row.day.to_string(),
         None => {
             let last = NaiveDate::from_ymd_opt(2001, 3, 12).unwrap_or_default();
-            (last + Duration::days(7 * (k as i64 - 7))).format("%Y-%m-%d").to_string()
+            (last + Duration::days(7 * (k as i64 - 7)))
+                .format("%Y-%m-%d")
+                .to_string()
         }
     }
 }
@@ -193,10 +248,25 @@ fn paper_day(options: &PaperOptions, k: usize, seed: u64) -> SimulatedFlight {
             let x = centre.x + along(j) + gauss(&mut field_rng, 3.0);
             let y = centre.y + dy + gauss(&mut field_rng, 3.0);
             let xyz = Vector3::new(x, y, terrain(x, y));
-            let survey = gauss3(&mut field_rng, options.ground_sigma_m.map(|s| s * options.noise_scale.ground));
-            let role = if check_every(i) { TruthRole::Check } else { TruthRole::Control };
+            let survey = gauss3(
+                &mut field_rng,
+                options
+                    .ground_sigma_m
+                    .map(|s| s * options.noise_scale.ground),
+            );
+            let role = if check_every(i) {
+                TruthRole::Check
+            } else {
+                TruthRole::Control
+            };
             let surveyed = [xyz.x + survey[0], xyz.y + survey[1], xyz.z + survey[2]];
-            points.push(ScenePoint { id: format!("GCP{:02}", 3 * j + r + 1), role, xyz, surveyed, strip: None });
+            points.push(ScenePoint {
+                id: format!("GCP{:02}", 3 * j + r + 1),
+                role,
+                xyz,
+                surveyed,
+                strip: None,
+            });
         }
     }
 
@@ -213,7 +283,11 @@ fn paper_day(options: &PaperOptions, k: usize, seed: u64) -> SimulatedFlight {
         let mut members = Vec::new();
         for i in 0..n {
             let a = along(i);
-            let offset = Vector3::new(ck * a + gauss(&mut rng, 3.0), sk * a + gauss(&mut rng, 3.0), 0.0);
+            let offset = Vector3::new(
+                ck * a + gauss(&mut rng, 3.0),
+                sk * a + gauss(&mut rng, 3.0),
+                0.0,
+            );
             let z = terrain(centre.x, centre.y) + height + gauss(&mut rng, 2.0);
             members.push(exposures.len());
             exposures.push(SceneExposure {
@@ -221,18 +295,29 @@ fn paper_day(options: &PaperOptions, k: usize, seed: u64) -> SimulatedFlight {
                 strip: (s + 1).to_string(),
                 time_s: start + i as f64 * base / speed,
                 centre: Vector3::new(centre.x + offset.x, centre.y + offset.y, z),
-                body_rad: [gauss(&mut rng, 0.3 * gon), gauss(&mut rng, 0.3 * gon), kappa + gauss(&mut rng, 0.3 * gon)],
+                body_rad: [
+                    gauss(&mut rng, 0.3 * gon),
+                    gauss(&mut rng, 0.3 * gon),
+                    kappa + gauss(&mut rng, 0.3 * gon),
+                ],
             });
         }
         // Tie points of this strip only, uniform over its ground coverage.
         let length = (n as f64 - 1.0) * base + along_mm * scale_m;
-        let count = (options.tie_points_per_image as f64 * length / (along_mm * scale_m)).round() as usize;
+        let count =
+            (options.tie_points_per_image as f64 * length / (along_mm * scale_m)).round() as usize;
         for t in 0..count {
             let a = uniform(&mut rng, -0.5 * length, 0.5 * length);
             let c = uniform(&mut rng, -0.5, 0.5) * across_mm * scale_m;
             let (x, y) = (centre.x + ck * a - sk * c, centre.y + sk * a + ck * c);
             let xyz = Vector3::new(x, y, terrain(x, y));
-            points.push(ScenePoint { id: format!("T{}{t:05}", s + 1), role: TruthRole::Tie, xyz, surveyed: [x, y, xyz.z], strip: Some(s) });
+            points.push(ScenePoint {
+                id: format!("T{}{t:05}", s + 1),
+                role: TruthRole::Tie,
+                xyz,
+                surveyed: [x, y, xyz.z],
+                strip: Some(s),
+            });
         }
         strip_members.push(members);
     }
@@ -240,9 +325,14 @@ fn paper_day(options: &PaperOptions, k: usize, seed: u64) -> SimulatedFlight {
     // The day's calibration: table 4 boresight, GNSS offsets, film deformation, κ jump.
     let boresight_gon = match PAPER_DAYS.get(k) {
         Some(row) => row.boresight_gon,
-        None => std::array::from_fn(|a| BORESIGHT_MEAN_GON[a] + gauss(&mut rng, BORESIGHT_STD_GOOD_GON[a])),
+        None => std::array::from_fn(|a| {
+            BORESIGHT_MEAN_GON[a] + gauss(&mut rng, BORESIGHT_STD_GOOD_GON[a])
+        }),
     };
-    let table = PAPER_DAYS.get(k).copied().unwrap_or_else(|| PAPER_DAYS[GOOD_DAYS[(k - 8) % GOOD_DAYS.len()]]);
+    let table = PAPER_DAYS
+        .get(k)
+        .copied()
+        .unwrap_or_else(|| PAPER_DAYS[GOOD_DAYS[(k - 8) % GOOD_DAYS.len()]]);
     let jump = options.kappa_jump && k == KAPPA_JUMP_DAY && options.strips.len() >= 2;
     let mut position_offsets = Vec::new();
     if options.position_offsets {
@@ -257,23 +347,37 @@ fn paper_day(options: &PaperOptions, k: usize, seed: u64) -> SimulatedFlight {
     }
     let mut attitude_strip_offsets_rad = Vec::new();
     if jump {
-        let raw: Vec<f64> = (0..options.strips.len()).map(|s| if s % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let raw: Vec<f64> = (0..options.strips.len())
+            .map(|s| if s % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
         let mean = raw.iter().sum::<f64>() / raw.len() as f64;
         for (s, r) in raw.iter().enumerate() {
-            attitude_strip_offsets_rad.push(((s + 1).to_string(), [0.0, 0.0, (r - mean) * KAPPA_JUMP_HALF_GON * gon]));
+            attitude_strip_offsets_rad.push((
+                (s + 1).to_string(),
+                [0.0, 0.0, (r - mean) * KAPPA_JUMP_HALF_GON * gon],
+            ));
         }
     }
-    io.ebner = film_deformation(&io, options.deformation_um, uniform(&mut rng, 0.0, 1.0) < 0.4);
+    io.ebner = film_deformation(
+        &io,
+        options.deformation_um,
+        uniform(&mut rng, 0.0, 1.0) < 0.4,
+    );
 
     let (gnss_sigma, ins_sigma_gon, prior_pos, prior_att) = match options.gnss_ins_noise {
         GnssInsNoise::PaperPerDay => {
             let mut att = table.std_att_gon;
             if jump {
-                att[2] = (att[2].powi(2) - KAPPA_JUMP_HALF_GON.powi(2)).max(0.0).sqrt();
+                att[2] = (att[2].powi(2) - KAPPA_JUMP_HALF_GON.powi(2))
+                    .max(0.0)
+                    .sqrt();
             }
             (table.std_pos_m, att, [0.1; 3], [0.005; 3])
         }
-        GnssInsNoise::Fixed { position_m, attitude_gon } => (position_m, attitude_gon, position_m, attitude_gon),
+        GnssInsNoise::Fixed {
+            position_m,
+            attitude_gon,
+        } => (position_m, attitude_gon, position_m, attitude_gon),
     };
     let gnss_sigma_m = gnss_sigma.map(|s| s * options.noise_scale.gnss);
     let ins_sigma = ins_sigma_gon.map(|s| s * options.noise_scale.ins);
@@ -285,7 +389,10 @@ fn paper_day(options: &PaperOptions, k: usize, seed: u64) -> SimulatedFlight {
         if rate.iter().all(|r| *r == 0.0) || options.drift_group == GroupMode::None {
             return Vec::new();
         }
-        drift_groups.iter().map(|g| (g.clone(), rate.map(|r| r * factor))).collect()
+        drift_groups
+            .iter()
+            .map(|g| (g.clone(), rate.map(|r| r * factor)))
+            .collect()
     };
     let planting = Planting {
         boresight_rad: boresight_gon.map(|a| a * gon),
@@ -297,13 +404,21 @@ fn paper_day(options: &PaperOptions, k: usize, seed: u64) -> SimulatedFlight {
             image_sigma_mm: options.image_sigma_mm * options.noise_scale.image,
             gnss_sigma_m,
             ins_sigma,
-            ground_sigma_m: options.ground_sigma_m.map(|s| s * options.noise_scale.ground),
+            ground_sigma_m: options
+                .ground_sigma_m
+                .map(|s| s * options.noise_scale.ground),
         },
         ins_sigma_rad: ins_sigma.map(|s| s * gon),
         blunder_count: options.blunders,
         blunder_um: options.blunder_um,
     };
-    let drift_mode = |rate: [f64; 3]| if planting_has(rate) { Some(options.drift_group) } else { None };
+    let drift_mode = |rate: [f64; 3]| {
+        if planting_has(rate) {
+            Some(options.drift_group)
+        } else {
+            None
+        }
+    };
     let day = day_name(k);
     let header = Header {
         installation: options.installation.clone(),
@@ -329,7 +444,9 @@ fn paper_day(options: &PaperOptions, k: usize, seed: u64) -> SimulatedFlight {
         Some(s) => strip_members[s].clone(),
         None => all.clone(),
     };
-    assemble(header, &io, &exposures, points, &planting, candidates, &mut rng)
+    assemble(
+        header, &io, &exposures, points, &planting, candidates, &mut rng,
+    )
 }
 
 fn planting_has(rate: [f64; 3]) -> bool {
@@ -339,7 +456,11 @@ fn planting_has(rate: [f64; 3]) -> bool {
 /// Ebner parameters for a film deformation whose largest total vector over the format is
 /// `max_um`: a cushion in flight direction (b7: Δx = b7·x̄·q(ȳ), the x scale varying across the
 /// strip, with a little b3), plus a shear (b2) on some days, as section 4.2 describes.
-fn film_deformation(io: &super::projection::InteriorOrientation, max_um: f64, shear: bool) -> [f64; 12] {
+fn film_deformation(
+    io: &super::projection::InteriorOrientation,
+    max_um: f64,
+    shear: bool,
+) -> [f64; 12] {
     if max_um <= 0.0 {
         return [0.0; 12];
     }

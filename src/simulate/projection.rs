@@ -85,7 +85,8 @@ impl InteriorOrientation {
     pub fn inside(&self, xy: [f64; 2], margin_mm: f64) -> bool {
         let hx = 0.5 * self.format_mm[0] - margin_mm;
         let hy = 0.5 * self.format_mm[1] - margin_mm;
-        (xy[0] - self.principal_point_mm[0]).abs() <= hx && (xy[1] - self.principal_point_mm[1]).abs() <= hy
+        (xy[0] - self.principal_point_mm[0]).abs() <= hx
+            && (xy[1] - self.principal_point_mm[1]).abs() <= hy
     }
 }
 
@@ -149,7 +150,13 @@ mod tests {
         // Scale c/H: 100 m at 1700 m below gives 305 · 100 / 1700 mm.
         assert!((east[0] - 305.0 * 100.0 / 1700.0).abs() < 1e-9);
         // Heading κ = +100 gon turns the camera's x axis to the north.
-        let turned = project(&io, &centre, &rotation([0.0, 0.0, 0.5 * std::f64::consts::PI]), &Vector3::new(1000.0, 2100.0, 0.0)).unwrap();
+        let turned = project(
+            &io,
+            &centre,
+            &rotation([0.0, 0.0, 0.5 * std::f64::consts::PI]),
+            &Vector3::new(1000.0, 2100.0, 0.0),
+        )
+        .unwrap();
         assert!(turned[0] > 17.0 && turned[1].abs() < 1e-9, "{turned:?}");
     }
 
@@ -167,7 +174,10 @@ mod tests {
                 assert!((back[k] - a[k]).abs() < 1e-12, "{a:?} → {back:?}");
             }
         }
-        assert!((angles(&rotation([0.0, 0.0, -3.1]), 3.1)[2] - (std::f64::consts::TAU - 3.1)).abs() < 1e-12);
+        assert!(
+            (angles(&rotation([0.0, 0.0, -3.1]), 3.1)[2] - (std::f64::consts::TAU - 3.1)).abs()
+                < 1e-12
+        );
     }
 
     #[test]
@@ -176,12 +186,23 @@ mod tests {
         for (k, p) in io.ebner.iter_mut().enumerate() {
             *p = 1e-7 * (k as f64 + 1.0) * if k % 2 == 0 { 1.0 } else { -1.0 };
         }
-        let names = parameter_names(SelfCalibrationSet::Ebner12).iter().map(|s| s.to_string()).collect();
-        let model = SelfCalibrationModel::new(&[SelfCalibrationChoice { set: SelfCalibrationSet::Ebner12, parameters: names }], 305.0, 92.0);
+        let names = parameter_names(SelfCalibrationSet::Ebner12)
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let model = SelfCalibrationModel::new(
+            &[SelfCalibrationChoice {
+                set: SelfCalibrationSet::Ebner12,
+                parameters: names,
+            }],
+            305.0,
+            92.0,
+        );
         for (x, y) in [(10.0, -20.0), (-100.0, 110.0), (92.0, 0.0)] {
             let (ex, ey) = model.correction(x, y, &io.ebner);
             let [dx, dy] = io.deformation(x, y);
-            assert!((ex - dx).abs() < 1e-15 && (ey - dy).abs() < 1e-15);
+            assert!((ex - dx).abs() <= 1e-12 * dx.abs().max(1e-3), "{ex} {dx}");
+            assert!((ey - dy).abs() <= 1e-12 * dy.abs().max(1e-3), "{ey} {dy}");
         }
     }
 

@@ -4,16 +4,16 @@
 use nalgebra::{Matrix3, Vector3};
 use rand::rngs::StdRng;
 
+use super::SimulatedFlight;
 use super::noise::{gauss, gauss3, pick_distinct};
 use super::projection::{InteriorOrientation, project, rotation};
 use super::truth::{
     Blunder, ExposureTruth, GroupDrift, GroupValue, NoiseLevels, PointTruth, SelfCalibrationValue,
     Truth, TruthRole,
 };
-use super::SimulatedFlight;
 use crate::flight::{
-    AdjustmentDocument, AngleUnit, CameraDocument, ExposureDocument, FlightDocument, GroundPointDocument,
-    ObservationDocument, PointRole, FORMAT,
+    AdjustmentDocument, AngleUnit, CameraDocument, ExposureDocument, FORMAT, FlightDocument,
+    GroundPointDocument, ObservationDocument, PointRole,
 };
 
 /// Observations closer than this to the format edge are not generated (mm), so that noise and
@@ -86,7 +86,10 @@ pub fn assemble(
 ) -> SimulatedFlight {
     let unit = header.angle_unit;
     let delta_r = rotation(planting.boresight_rad);
-    let cameras: Vec<Matrix3<f64>> = exposures.iter().map(|e| rotation(e.body_rad) * delta_r).collect();
+    let cameras: Vec<Matrix3<f64>> = exposures
+        .iter()
+        .map(|e| rotation(e.body_rad) * delta_r)
+        .collect();
 
     // (exposure, point, xy) with noiseless xy; tie and check points need two rays.
     let mut observations: Vec<(usize, usize, [f64; 2])> = Vec::new();
@@ -117,16 +120,32 @@ pub fn assemble(
     let blunders = plant_blunders(io, &mut observations, planting, points.len(), rng);
 
     let group_of = |groups: &[(String, [f64; 3])], strip: &str| -> [f64; 3] {
-        let hit = groups.iter().find(|(g, _)| g == strip).or_else(|| groups.iter().find(|(g, _)| g == "block"));
+        let hit = groups
+            .iter()
+            .find(|(g, _)| g == strip)
+            .or_else(|| groups.iter().find(|(g, _)| g == "block"));
         hit.map_or([0.0; 3], |(_, v)| *v)
     };
     let t_mean = |group: &str| -> f64 {
-        let times: Vec<f64> = exposures.iter().filter(|e| group == "block" || e.strip == group).map(|e| e.time_s).collect();
-        if times.is_empty() { 0.0 } else { times.iter().sum::<f64>() / times.len() as f64 }
+        let times: Vec<f64> = exposures
+            .iter()
+            .filter(|e| group == "block" || e.strip == group)
+            .map(|e| e.time_s)
+            .collect();
+        if times.is_empty() {
+            0.0
+        } else {
+            times.iter().sum::<f64>() / times.len() as f64
+        }
     };
     let drift_at = |groups: &[(String, [f64; 3])], e: &SceneExposure| -> [f64; 3] {
-        let hit = groups.iter().find(|(g, _)| *g == e.strip).or_else(|| groups.iter().find(|(g, _)| g == "block"));
-        hit.map_or([0.0; 3], |(g, rate)| rate.map(|r| r * (e.time_s - t_mean(g))))
+        let hit = groups
+            .iter()
+            .find(|(g, _)| *g == e.strip)
+            .or_else(|| groups.iter().find(|(g, _)| g == "block"));
+        hit.map_or([0.0; 3], |(g, rate)| {
+            rate.map(|r| r * (e.time_s - t_mean(g)))
+        })
     };
 
     let mut exposure_docs = Vec::with_capacity(exposures.len());
@@ -135,12 +154,14 @@ pub fn assemble(
         let offset = group_of(&planting.position_offsets, &e.strip);
         let drift = drift_at(&planting.position_drifts, e);
         let noise = gauss3(rng, planting.noise.gnss_sigma_m);
-        let position: [f64; 3] = std::array::from_fn(|k| e.centre[k] + offset[k] + drift[k] + noise[k]);
+        let position: [f64; 3] =
+            std::array::from_fn(|k| e.centre[k] + offset[k] + drift[k] + noise[k]);
         let att_offset = group_of(&planting.attitude_strip_offsets_rad, &e.strip);
         let att_drift = drift_at(&planting.attitude_drifts_rad, e);
         let att_noise = gauss3(rng, planting.ins_sigma_rad);
-        let attitude: [f64; 3] =
-            std::array::from_fn(|k| unit.from_rad(e.body_rad[k] + att_offset[k] + att_drift[k] + att_noise[k]));
+        let attitude: [f64; 3] = std::array::from_fn(|k| {
+            unit.from_rad(e.body_rad[k] + att_offset[k] + att_drift[k] + att_noise[k])
+        });
         exposure_docs.push(ExposureDocument {
             id: e.id.clone(),
             strip: e.strip.clone(),
@@ -165,7 +186,11 @@ pub fn assemble(
             id: p.id.clone(),
             xyz: p.surveyed,
             sigma_m: Some(header.sigma_ground_m),
-            role: if p.role == TruthRole::Control { PointRole::Control } else { PointRole::Check },
+            role: if p.role == TruthRole::Control {
+                PointRole::Control
+            } else {
+                PointRole::Check
+            },
         });
     }
 
@@ -180,19 +205,43 @@ pub fn assemble(
         .collect();
 
     let to_unit = |groups: &[(String, [f64; 3])]| -> Vec<(String, [f64; 3])> {
-        groups.iter().map(|(g, v)| (g.clone(), v.map(|a| unit.from_rad(a)))).collect()
+        groups
+            .iter()
+            .map(|(g, v)| (g.clone(), v.map(|a| unit.from_rad(a))))
+            .collect()
     };
-    let values = |groups: &[(String, [f64; 3])]| groups.iter().map(|(g, v)| GroupValue { group: g.clone(), value: *v }).collect();
+    let values = |groups: &[(String, [f64; 3])]| {
+        groups
+            .iter()
+            .map(|(g, v)| GroupValue {
+                group: g.clone(),
+                value: *v,
+            })
+            .collect()
+    };
     let drifts = |groups: &[(String, [f64; 3])]| {
-        groups.iter().map(|(g, v)| GroupDrift { group: g.clone(), t_mean_s: t_mean(g), rate_per_s: *v }).collect()
+        groups
+            .iter()
+            .map(|(g, v)| GroupDrift {
+                group: g.clone(),
+                t_mean_s: t_mean(g),
+                rate_per_s: *v,
+            })
+            .collect()
     };
-    let names = ["b1", "b2", "b3", "b4", "b5", "b6", "b7", "b8", "b9", "b10", "b11", "b12"];
+    let names = [
+        "b1", "b2", "b3", "b4", "b5", "b6", "b7", "b8", "b9", "b10", "b11", "b12",
+    ];
     let self_calibration = io
         .ebner
         .iter()
         .zip(names)
         .filter(|(v, _)| **v != 0.0)
-        .map(|(v, n)| SelfCalibrationValue { set: "ebner12".into(), name: n.into(), value: *v })
+        .map(|(v, n)| SelfCalibrationValue {
+            set: "ebner12".into(),
+            name: n.into(),
+            value: *v,
+        })
         .collect();
 
     let truth = Truth {
@@ -207,7 +256,14 @@ pub fn assemble(
         ebner_b_mm: io.ebner_b_mm,
         deformation_max_um: io.deformation_max_um(),
         exposures: exposure_truth,
-        points: points.iter().map(|p| PointTruth { id: p.id.clone(), role: p.role, xyz: [p.xyz.x, p.xyz.y, p.xyz.z] }).collect(),
+        points: points
+            .iter()
+            .map(|p| PointTruth {
+                id: p.id.clone(),
+                role: p.role,
+                xyz: [p.xyz.x, p.xyz.y, p.xyz.z],
+            })
+            .collect(),
         blunders: blunders
             .into_iter()
             .map(|(i, d)| Blunder {
@@ -259,16 +315,23 @@ fn plant_blunders(
         rays[p] += 1;
     }
     let size = planting.blunder_um / 1000.0;
-    let order = pick_distinct(rng, observations.len(), observations.len().min(planting.blunder_count * 4 + 16), |i| {
-        rays[observations[i].1] >= 3
-    });
+    let order = pick_distinct(
+        rng,
+        observations.len(),
+        observations.len().min(planting.blunder_count * 4 + 16),
+        |i| rays[observations[i].1] >= 3,
+    );
     let mut out = Vec::new();
     for i in order {
         if out.len() == planting.blunder_count {
             break;
         }
         let axis = usize::from(super::noise::uniform(rng, 0.0, 1.0) < 0.5);
-        let sign = if super::noise::uniform(rng, 0.0, 1.0) < 0.5 { -1.0 } else { 1.0 };
+        let sign = if super::noise::uniform(rng, 0.0, 1.0) < 0.5 {
+            -1.0
+        } else {
+            1.0
+        };
         for s in [sign, -sign] {
             let mut d = [0.0; 2];
             d[axis] = s * size;

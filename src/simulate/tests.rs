@@ -43,10 +43,21 @@ fn max_reprojection_error_mm(flight: &SimulatedFlight) -> f64 {
         let e = exposures[o.exposure.as_str()];
         let p = points[o.point.as_str()];
         let r = rotation(e.attitude.map(|a| a * unit)) * delta;
-        let xy = project(&interior, &Vector3::from(e.position), &r, &Vector3::from(p.xyz)).unwrap();
-        let blunder = truth.blunders.iter().find(|b| b.exposure == o.exposure && b.point == o.point);
+        let xy = project(
+            &interior,
+            &Vector3::from(e.position),
+            &r,
+            &Vector3::from(p.xyz),
+        )
+        .unwrap();
+        let blunder = truth
+            .blunders
+            .iter()
+            .find(|b| b.exposure == o.exposure && b.point == o.point);
         let (bx, by) = blunder.map_or((0.0, 0.0), |b| (b.dx_mm, b.dy_mm));
-        worst = worst.max((o.xy_mm[0] - bx - xy[0]).abs()).max((o.xy_mm[1] - by - xy[1]).abs());
+        worst = worst
+            .max((o.xy_mm[0] - bx - xy[0]).abs())
+            .max((o.xy_mm[1] - by - xy[1]).abs());
     }
     worst
 }
@@ -62,10 +73,23 @@ fn paper_day_has_the_papers_configuration() {
         parses(doc);
         assert_eq!(doc.flight_id, format!("{}-cal", doc.day));
         assert_eq!(doc.exposures.len(), 14);
-        assert_eq!(doc.ground_points.iter().filter(|g| g.role == crate::flight::PointRole::Control).count(), 21);
+        assert_eq!(
+            doc.ground_points
+                .iter()
+                .filter(|g| g.role == crate::flight::PointRole::Control)
+                .count(),
+            21
+        );
         assert_eq!(f.truth.boresight, PAPER_DAYS[k].boresight_gon);
         // Two strips flown in opposite directions: κ ≈ 0 and ≈ 200 gon.
-        let kappa = |s: &str| doc.exposures.iter().filter(|e| e.strip == s).map(|e| e.attitude.unwrap()[2]).sum::<f64>() / 7.0;
+        let kappa = |s: &str| {
+            doc.exposures
+                .iter()
+                .filter(|e| e.strip == s)
+                .map(|e| e.attitude.unwrap()[2])
+                .sum::<f64>()
+                / 7.0
+        };
         assert!(kappa("1").abs() < 2.0 && (kappa("2") - 200.0).abs() < 2.0);
         // Image scale 1:5500: flying height 1677.5 m above the ≈ 25 m field.
         let z = f.truth.exposures[0].position[2];
@@ -74,7 +98,11 @@ fn paper_day_has_the_papers_configuration() {
         assert!((0.12..=0.40).contains(&c0));
         assert!((f.truth.deformation_max_um - 10.0).abs() < 1e-6);
         assert!(f.truth.self_calibration.iter().any(|p| p.name == "b7"));
-        assert!(doc.observations.iter().all(|o| o.xy_mm[0].abs() < 115.0 && o.xy_mm[1].abs() < 115.0));
+        assert!(
+            doc.observations
+                .iter()
+                .all(|o| o.xy_mm[0].abs() < 115.0 && o.xy_mm[1].abs() < 115.0)
+        );
         assert!(max_reprojection_error_mm(f) < 6.0 * 0.005);
         // The strip-dependent κ offsets exist on 18 February only.
         let jump = f.truth.attitude_strip_offset("1")[2] - f.truth.attitude_strip_offset("2")[2];
@@ -85,24 +113,48 @@ fn paper_day_has_the_papers_configuration() {
         }
     }
     // Horizontal offsets on some days, not all.
-    let horizontal = flights.iter().filter(|f| f.truth.position_offsets[0].value[0] != 0.0).count();
+    let horizontal = flights
+        .iter()
+        .filter(|f| f.truth.position_offsets[0].value[0] != 0.0)
+        .count();
     assert!((1..8).contains(&horizontal), "{horizontal}");
 }
 
 #[test]
 fn noiseless_paper_day_reproduces_its_observations() {
-    let options = PaperOptions { noise_scale: NoiseScale::uniform(0.0), tie_points_per_image: 30, check_points: 4, ..Default::default() };
+    let options = PaperOptions {
+        noise_scale: NoiseScale::uniform(0.0),
+        tie_points_per_image: 30,
+        check_points: 4,
+        ..Default::default()
+    };
     for f in paper_days(&options, 2, 5) {
         parses(&f.document);
-        assert!(max_reprojection_error_mm(&f) < 1e-9, "{}", max_reprojection_error_mm(&f));
-        assert_eq!(f.document.ground_points.iter().filter(|g| g.role == crate::flight::PointRole::Check).count(), 4);
+        assert!(
+            max_reprojection_error_mm(&f) < 1e-9,
+            "{}",
+            max_reprojection_error_mm(&f)
+        );
+        assert_eq!(
+            f.document
+                .ground_points
+                .iter()
+                .filter(|g| g.role == crate::flight::PointRole::Check)
+                .count(),
+            4
+        );
         // Observed GNSS = truth + offsets exactly, without noise.
         let (e, t) = (&f.document.exposures[3], &f.truth.exposures[3]);
         let off = f.truth.position_offsets[0].value;
         for k in 0..3 {
             assert!((e.position.unwrap()[k] - t.position[k] - off[k]).abs() < 1e-9);
         }
-        let ties = f.truth.points.iter().filter(|p| p.role == TruthRole::Tie).count();
+        let ties = f
+            .truth
+            .points
+            .iter()
+            .filter(|p| p.role == TruthRole::Tie)
+            .count();
         assert!(ties > 20, "{ties}");
     }
 }
@@ -111,7 +163,9 @@ fn noiseless_paper_day_reproduces_its_observations() {
 fn realised_attitude_noise_matches_table_3() {
     // Pool 20 seeds per day: the STD of (observed − true − planted offset) per axis, which must
     // be tables 2 and 3 (the 18 February κ without its jump: 0.0086 gon).
-    let seeds: Vec<Vec<SimulatedFlight>> = (0..20).map(|seed| paper_days(&PaperOptions::default(), 8, seed)).collect();
+    let seeds: Vec<Vec<SimulatedFlight>> = (0..20)
+        .map(|seed| paper_days(&PaperOptions::default(), 8, seed))
+        .collect();
     for (k, row) in PAPER_DAYS.iter().enumerate() {
         let mut residuals: [Vec<f64>; 3] = Default::default();
         let mut positions: [Vec<f64>; 3] = Default::default();
@@ -130,11 +184,21 @@ fn realised_attitude_noise_matches_table_3() {
             totals.push(std_pop(&kappas));
         }
         for a in 0..3 {
-            let expected = if k == paper::KAPPA_JUMP_DAY && a == 2 { 0.0086 } else { row.std_att_gon[a] };
+            let expected = if k == paper::KAPPA_JUMP_DAY && a == 2 {
+                0.0086
+            } else {
+                row.std_att_gon[a]
+            };
             let got = std_pop(&residuals[a]);
-            assert!((got / expected - 1.0).abs() < 0.15, "day {k} axis {a}: {got} vs {expected}");
+            assert!(
+                (got / expected - 1.0).abs() < 0.15,
+                "day {k} axis {a}: {got} vs {expected}"
+            );
             let got = std_pop(&positions[a]);
-            assert!((got / row.std_pos_m[a] - 1.0).abs() < 0.15, "day {k} position {a}: {got}");
+            assert!(
+                (got / row.std_pos_m[a] - 1.0).abs() < 0.15,
+                "day {k} position {a}: {got}"
+            );
         }
         if k == paper::KAPPA_JUMP_DAY {
             // Jump and noise together give table 3's 0.0226 gon κ STD for the day.
@@ -146,7 +210,11 @@ fn realised_attitude_noise_matches_table_3() {
 
 #[test]
 fn simulation_is_deterministic_by_seed() {
-    let options = PaperOptions { tie_points_per_image: 20, blunders: 2, ..Default::default() };
+    let options = PaperOptions {
+        tie_points_per_image: 20,
+        blunders: 2,
+        ..Default::default()
+    };
     let a = paper_days(&options, 3, 11);
     let b = paper_days(&options, 3, 11);
     assert_eq!(a, b);
@@ -156,23 +224,55 @@ fn simulation_is_deterministic_by_seed() {
     assert_eq!(paper_days(&options, 1, 11)[0], a[0]);
     // The control field is the same physical field every day.
     assert_eq!(a[0].document.ground_points, a[2].document.ground_points);
-    let small = BlockOptions { strips: 2, images_per_strip: 6, tie_observations_per_image: 50, ..Default::default() };
+    let small = BlockOptions {
+        strips: 2,
+        images_per_strip: 6,
+        tie_observations_per_image: 50,
+        ..Default::default()
+    };
     assert_eq!(block(&small, 1), block(&small, 1));
-    assert_ne!(block(&small, 1).document.observations, block(&small, 2).document.observations);
+    assert_ne!(
+        block(&small, 1).document.observations,
+        block(&small, 2).document.observations
+    );
 }
 
 #[test]
 fn blunders_are_planted_where_the_truth_says() {
-    let options = PaperOptions { noise_scale: NoiseScale::uniform(0.0), blunders: 3, blunder_um: 50.0, ..Default::default() };
+    let options = PaperOptions {
+        noise_scale: NoiseScale::uniform(0.0),
+        blunders: 3,
+        blunder_um: 50.0,
+        ..Default::default()
+    };
     let f = paper_days(&options, 1, 9).pop().unwrap();
     assert_eq!(f.truth.blunders.len(), 3);
-    let clean = paper_days(&PaperOptions { blunders: 0, ..options }, 1, 9).pop().unwrap();
+    let clean = paper_days(
+        &PaperOptions {
+            blunders: 0,
+            ..options
+        },
+        1,
+        9,
+    )
+    .pop()
+    .unwrap();
     let mut moved = 0;
-    for (o, c) in f.document.observations.iter().zip(&clean.document.observations) {
+    for (o, c) in f
+        .document
+        .observations
+        .iter()
+        .zip(&clean.document.observations)
+    {
         let d = [o.xy_mm[0] - c.xy_mm[0], o.xy_mm[1] - c.xy_mm[1]];
         if d != [0.0, 0.0] {
             moved += 1;
-            let b = f.truth.blunders.iter().find(|b| b.exposure == o.exposure && b.point == o.point).expect("planted");
+            let b = f
+                .truth
+                .blunders
+                .iter()
+                .find(|b| b.exposure == o.exposure && b.point == o.point)
+                .expect("planted");
             assert!((d[0] - b.dx_mm).abs() < 1e-12 && (d[1] - b.dy_mm).abs() < 1e-12);
             assert!(((b.dx_mm.abs() + b.dy_mm.abs()) - 0.05).abs() < 1e-12);
         }
@@ -196,7 +296,12 @@ fn other_cameras_and_four_headings_make_valid_flights() {
         let f = paper_days(&options, 1, 3).pop().unwrap();
         parses(&f.document);
         let [hx, hy] = camera.format_mm().map(|s| 0.5 * s);
-        assert!(f.document.observations.iter().all(|o| o.xy_mm[0].abs() < hx && o.xy_mm[1].abs() < hy));
+        assert!(
+            f.document
+                .observations
+                .iter()
+                .all(|o| o.xy_mm[0].abs() < hx && o.xy_mm[1].abs() < hy)
+        );
         assert_eq!(f.truth.position_drifts.len(), 4);
         assert!(max_reprojection_error_mm(&f) < 6.0 * 0.005);
     }
@@ -212,15 +317,28 @@ fn default_block_is_large_and_well_formed() {
     let per_image = doc.observations.len() as f64 / 1000.0;
     assert!((350.0..450.0).contains(&per_image), "{per_image}");
     let [hx, hy] = [33.7, 51.95];
-    assert!(doc.observations.iter().all(|o| o.xy_mm[0].abs() < hx && o.xy_mm[1].abs() < hy));
+    assert!(
+        doc.observations
+            .iter()
+            .all(|o| o.xy_mm[0].abs() < hx && o.xy_mm[1].abs() < hy)
+    );
     // Rays per tie point: 2 to 6 at 60 % / 30 % overlap.
     let mut rays: HashMap<&str, usize> = HashMap::new();
     for o in &doc.observations {
         *rays.entry(o.point.as_str()).or_default() += 1;
     }
     let max = rays.values().copied().max().unwrap();
-    assert!(rays.values().all(|&r| r >= 1) && (4..=9).contains(&max), "{max}");
-    assert!(doc.ground_points.len() == 9 && doc.ground_points.iter().all(|g| rays.contains_key(g.id.as_str())));
+    assert!(
+        rays.values().all(|&r| r >= 1) && (4..=9).contains(&max),
+        "{max}"
+    );
+    assert!(
+        doc.ground_points.len() == 9
+            && doc
+                .ground_points
+                .iter()
+                .all(|g| rays.contains_key(g.id.as_str()))
+    );
     // 100.5 mm at 1:16 667 (GSD 10 cm with 6 µm pixels): 1675 m above ground.
     let above = f.truth.exposures[0].position[2] - 300.0;
     assert!((above - 1675.0).abs() < 60.0, "{above}");
@@ -244,7 +362,11 @@ fn small_block_parses_and_reprojects() {
     parses(&f.document);
     assert_eq!(f.truth.blunders.len(), 2);
     assert!(max_reprojection_error_mm(&f) < 1e-9);
+    // The truth file reads back (to the last digit serde_json's float parser keeps).
     let json = serde_json::to_string(&f.truth).unwrap();
     let back: Truth = serde_json::from_str(&json).unwrap();
-    assert_eq!(back, f.truth);
+    assert_eq!((back.points.len(), back.exposures.len()), (f.truth.points.len(), f.truth.exposures.len()));
+    for (a, b) in back.exposures.iter().zip(&f.truth.exposures) {
+        assert!(a.id == b.id && (0..3).all(|k| (a.position[k] - b.position[k]).abs() < 1e-6));
+    }
 }

@@ -112,6 +112,9 @@ pub struct NoiseLevels {
 impl Truth {
     /// The strip offset of `strip`, zero where none was planted.
     pub fn attitude_strip_offset(&self, strip: &str) -> [f64; 3] {
-        self.attitude_strip_offsets.iter().find(|g| g.group == strip).map_or([0.0; 3], |g| g.value)
+        self.attitude_strip_offsets
+            .iter()
+            .find(|g| g.group == strip)
+            .map_or([0.0; 3], |g| g.value)
     }
 }
