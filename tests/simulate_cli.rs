@@ -48,7 +48,10 @@ fn paper_scenario_writes_a_flight_and_a_truth_per_day() {
         5,
     );
     let written = std::fs::read(dir.path().join("2001-01-29-cal.flight.json")).unwrap();
-    assert_eq!(written, serde_json::to_vec_pretty(&again[0].document).unwrap());
+    assert_eq!(
+        written,
+        serde_json::to_vec_pretty(&again[0].document).unwrap()
+    );
 }
 
 #[test]

@@ -15,10 +15,13 @@
 mod block;
 mod noise;
 mod paper;
+mod paper_day;
 pub mod projection;
 mod scenario;
 mod truth;
 
+#[cfg(test)]
+mod block_tests;
 #[cfg(test)]
 mod tests;
 

@@ -4,6 +4,8 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 
+use super::projection::InteriorOrientation;
+
 /// An independent stream for (`seed`, `stream`): day k of a series is the same whether 3 or 30
 /// days are asked for. SplitMix64 decorrelates neighbouring seeds before ChaCha sees them.
 pub fn stream(seed: u64, stream: u64) -> StdRng {
@@ -58,6 +60,57 @@ pub fn pick_distinct(
         while out.len() < count && !pool.is_empty() {
             let k = rng.random_range(0..pool.len());
             out.push(pool.swap_remove(k));
+        }
+    }
+    out
+}
+
+/// Adds `blunder_um` to one coordinate (x or y, either sign) of distinct observations, preferring
+/// points seen at least three times, and keeps every coordinate inside the format.
+/// Observations are (exposure, point, xy); returns (observation index, [dx, dy] mm).
+pub fn plant_blunders(
+    io: &InteriorOrientation,
+    observations: &mut [(usize, usize, [f64; 2])],
+    count: usize,
+    blunder_um: f64,
+    point_count: usize,
+    rng: &mut StdRng,
+) -> Vec<(usize, [f64; 2])> {
+    if count == 0 || blunder_um == 0.0 {
+        return Vec::new();
+    }
+    let mut rays = vec![0usize; point_count];
+    for &(_, p, _) in observations.iter() {
+        rays[p] += 1;
+    }
+    let size = blunder_um / 1000.0;
+    let order = pick_distinct(
+        rng,
+        observations.len(),
+        observations.len().min(count * 4 + 16),
+        |i| rays[observations[i].1] >= 3,
+    );
+    let mut out = Vec::new();
+    for i in order {
+        if out.len() == count {
+            break;
+        }
+        let axis = usize::from(uniform(rng, 0.0, 1.0) < 0.5);
+        let sign = if uniform(rng, 0.0, 1.0) < 0.5 {
+            -1.0
+        } else {
+            1.0
+        };
+        for s in [sign, -sign] {
+            let mut d = [0.0; 2];
+            d[axis] = s * size;
+            let xy = observations[i].2;
+            let moved = [xy[0] + d[0], xy[1] + d[1]];
+            if io.inside(moved, 0.0) {
+                observations[i].2 = moved;
+                out.push((i, d));
+                break;
+            }
         }
     }
     out

@@ -5,7 +5,7 @@ use nalgebra::{Matrix3, Vector3};
 use rand::rngs::StdRng;
 
 use super::SimulatedFlight;
-use super::noise::{gauss, gauss3, pick_distinct};
+use super::noise::{gauss, gauss3, plant_blunders};
 use super::projection::{InteriorOrientation, project, rotation};
 use super::truth::{
     Blunder, ExposureTruth, GroupDrift, GroupValue, NoiseLevels, PointTruth, SelfCalibrationValue,
@@ -117,7 +117,14 @@ pub fn assemble(
         xy[1] += gauss(rng, planting.noise.image_sigma_mm);
     }
 
-    let blunders = plant_blunders(io, &mut observations, planting, points.len(), rng);
+    let blunders = plant_blunders(
+        io,
+        &mut observations,
+        planting.blunder_count,
+        planting.blunder_um,
+        points.len(),
+        rng,
+    );
 
     let group_of = |groups: &[(String, [f64; 3])], strip: &str| -> [f64; 3] {
         let hit = groups
@@ -295,54 +302,4 @@ pub fn assemble(
         adjustment: Some(header.adjustment),
     };
     SimulatedFlight { document, truth }
-}
-
-/// Adds `blunder_um` to one coordinate (x or y, either sign) of distinct observations, preferring
-/// points seen at least three times, and keeps every coordinate inside the format.
-/// Returns (observation index, [dx, dy] mm).
-fn plant_blunders(
-    io: &InteriorOrientation,
-    observations: &mut [(usize, usize, [f64; 2])],
-    planting: &Planting,
-    point_count: usize,
-    rng: &mut StdRng,
-) -> Vec<(usize, [f64; 2])> {
-    if planting.blunder_count == 0 || planting.blunder_um == 0.0 {
-        return Vec::new();
-    }
-    let mut rays = vec![0usize; point_count];
-    for &(_, p, _) in observations.iter() {
-        rays[p] += 1;
-    }
-    let size = planting.blunder_um / 1000.0;
-    let order = pick_distinct(
-        rng,
-        observations.len(),
-        observations.len().min(planting.blunder_count * 4 + 16),
-        |i| rays[observations[i].1] >= 3,
-    );
-    let mut out = Vec::new();
-    for i in order {
-        if out.len() == planting.blunder_count {
-            break;
-        }
-        let axis = usize::from(super::noise::uniform(rng, 0.0, 1.0) < 0.5);
-        let sign = if super::noise::uniform(rng, 0.0, 1.0) < 0.5 {
-            -1.0
-        } else {
-            1.0
-        };
-        for s in [sign, -sign] {
-            let mut d = [0.0; 2];
-            d[axis] = s * size;
-            let xy = observations[i].2;
-            let moved = [xy[0] + d[0], xy[1] + d[1]];
-            if io.inside(moved, 0.0) {
-                observations[i].2 = moved;
-                out.push((i, d));
-                break;
-            }
-        }
-    }
-    out
 }
