@@ -15,10 +15,13 @@
 mod block;
 mod noise;
 mod paper;
+mod paper_day;
 pub mod projection;
 mod scenario;
 mod truth;
 
+#[cfg(test)]
+mod block_tests;
 #[cfg(test)]
 mod tests;
 
@@ -115,7 +118,12 @@ pub struct NoiseScale {
 
 impl NoiseScale {
     pub fn uniform(factor: f64) -> Self {
-        Self { image: factor, gnss: factor, ins: factor, ground: factor }
+        Self {
+            image: factor,
+            gnss: factor,
+            ins: factor,
+            ground: factor,
+        }
     }
 }
 

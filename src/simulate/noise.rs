@@ -4,10 +4,15 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 
+use super::projection::InteriorOrientation;
+
 /// An independent stream for (`seed`, `stream`): day k of a series is the same whether 3 or 30
 /// days are asked for. SplitMix64 decorrelates neighbouring seeds before ChaCha sees them.
 pub fn stream(seed: u64, stream: u64) -> StdRng {
-    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0xD1B5_4A32_D192_ED03);
+    let mut z = seed
+        ^ stream
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(0xD1B5_4A32_D192_ED03);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     StdRng::seed_from_u64(z ^ (z >> 31))
@@ -25,7 +30,11 @@ pub fn gauss(rng: &mut StdRng, sigma: f64) -> f64 {
 
 /// Three independent draws with per-axis σ.
 pub fn gauss3(rng: &mut StdRng, sigma: [f64; 3]) -> [f64; 3] {
-    [gauss(rng, sigma[0]), gauss(rng, sigma[1]), gauss(rng, sigma[2])]
+    [
+        gauss(rng, sigma[0]),
+        gauss(rng, sigma[1]),
+        gauss(rng, sigma[2]),
+    ]
 }
 
 /// Uniform in [lo, hi).
@@ -38,7 +47,12 @@ pub fn uniform(rng: &mut StdRng, lo: f64, hi: f64) -> f64 {
 
 /// Picks `count` distinct indices of `0..n`, preferring those with `preferred(i)` (a blunder in
 /// a point seen three or more times is what snooping can localise); fewer if `n` is smaller.
-pub fn pick_distinct(rng: &mut StdRng, n: usize, count: usize, preferred: impl Fn(usize) -> bool) -> Vec<usize> {
+pub fn pick_distinct(
+    rng: &mut StdRng,
+    n: usize,
+    count: usize,
+    preferred: impl Fn(usize) -> bool,
+) -> Vec<usize> {
     let mut first: Vec<usize> = (0..n).filter(|&i| preferred(i)).collect();
     let mut rest: Vec<usize> = (0..n).filter(|&i| !preferred(i)).collect();
     let mut out = Vec::with_capacity(count.min(n));
@@ -46,6 +60,57 @@ pub fn pick_distinct(rng: &mut StdRng, n: usize, count: usize, preferred: impl F
         while out.len() < count && !pool.is_empty() {
             let k = rng.random_range(0..pool.len());
             out.push(pool.swap_remove(k));
+        }
+    }
+    out
+}
+
+/// Adds `blunder_um` to one coordinate (x or y, either sign) of distinct observations, preferring
+/// points seen at least three times, and keeps every coordinate inside the format.
+/// Observations are (exposure, point, xy); returns (observation index, [dx, dy] mm).
+pub fn plant_blunders(
+    io: &InteriorOrientation,
+    observations: &mut [(usize, usize, [f64; 2])],
+    count: usize,
+    blunder_um: f64,
+    point_count: usize,
+    rng: &mut StdRng,
+) -> Vec<(usize, [f64; 2])> {
+    if count == 0 || blunder_um == 0.0 {
+        return Vec::new();
+    }
+    let mut rays = vec![0usize; point_count];
+    for &(_, p, _) in observations.iter() {
+        rays[p] += 1;
+    }
+    let size = blunder_um / 1000.0;
+    let order = pick_distinct(
+        rng,
+        observations.len(),
+        observations.len().min(count * 4 + 16),
+        |i| rays[observations[i].1] >= 3,
+    );
+    let mut out = Vec::new();
+    for i in order {
+        if out.len() == count {
+            break;
+        }
+        let axis = usize::from(uniform(rng, 0.0, 1.0) < 0.5);
+        let sign = if uniform(rng, 0.0, 1.0) < 0.5 {
+            -1.0
+        } else {
+            1.0
+        };
+        for s in [sign, -sign] {
+            let mut d = [0.0; 2];
+            d[axis] = s * size;
+            let xy = observations[i].2;
+            let moved = [xy[0] + d[0], xy[1] + d[1]];
+            if io.inside(moved, 0.0) {
+                observations[i].2 = moved;
+                out.push((i, d));
+                break;
+            }
         }
     }
     out
@@ -73,7 +138,10 @@ mod tests {
         let v: Vec<f64> = (0..n).map(|_| gauss(&mut r, 0.3)).collect();
         let mean = v.iter().sum::<f64>() / n as f64;
         let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
-        assert!(mean.abs() < 0.01 && (std / 0.3 - 1.0).abs() < 0.03, "{mean} {std}");
+        assert!(
+            mean.abs() < 0.01 && (std / 0.3 - 1.0).abs() < 0.03,
+            "{mean} {std}"
+        );
     }
 
     #[test]
