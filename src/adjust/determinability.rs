@@ -45,8 +45,14 @@ pub fn check(problem: &Problem) -> Result<(), AdjustError> {
             ));
         }
     }
+    let mut per_exposure = vec![0usize; flight.exposures.len()];
+    for (i, o) in obs.iter().enumerate() {
+        if !problem.removed[i] {
+            per_exposure[o.exposure] += 1;
+        }
+    }
     for (e, exp) in flight.exposures.iter().enumerate() {
-        let n = obs.iter().enumerate().filter(|(i, o)| o.exposure == e && !problem.removed[*i]).count();
+        let n = per_exposure[e];
         let full_prior = problem.uses_gnss_ins() && exp.position.is_some() && exp.attitude_rad.is_some();
         if n < 3 && !full_prior {
             return Err(AdjustError::undetermined(

@@ -109,6 +109,8 @@ pub fn observation_statistics(problem: &Problem, state: &State, solution: &Solut
         let Some(block) = block else { continue };
         let cols = point_columns(block, m6);
         let qpp = q.points[j].unwrap_or_default();
+        // Q_pc of this point against each of its camera-side columns, computed once.
+        let qpc: rustc_hash::FxHashMap<usize, Vector3<f64>> = cols.iter().map(|(c, _)| (*c, q_point_camera(block, &cols, qc, *c))).collect();
         for &i in &problem.point_observations[j] {
             if problem.removed[i] {
                 continue;
@@ -128,8 +130,8 @@ pub fn observation_statistics(problem: &Problem, state: &State, solution: &Solut
                 for (cb, vb) in &jc {
                     m += va * vb.transpose() * qc[(*ca, *cb)];
                 }
-                let qpc = q_point_camera(block, &cols, qc, *ca); // Q_p,ca: 3-vector
-                let cross = va * (row.j_point * qpc).transpose();
+                let q_pa = qpc.get(ca).copied().unwrap_or_else(Vector3::zeros); // Q_p,ca
+                let cross = va * (row.j_point * q_pa).transpose();
                 m += cross + cross.transpose();
             }
             m += row.j_point * qpp * row.j_point.transpose();
