@@ -59,6 +59,13 @@ pub struct SimulateArgs {
     /// Output directory (created if missing).
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub options: Box<ScenarioArgs>,
+}
+
+/// What a scenario may be tuned by; each unset option keeps the scenario's default.
+#[derive(Debug, clap::Args)]
+pub struct ScenarioArgs {
     /// Number of strips (alternating east and west).
     #[arg(long)]
     pub strips: Option<usize>,
@@ -116,7 +123,8 @@ pub fn run(args: SimulateArgs) -> ExitCode {
     }
 }
 
-fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
+fn simulate(command: &SimulateArgs) -> anyhow::Result<()> {
+    let args = &*command.options;
     if let Some(s) = args.noise_scale {
         if !(s.is_finite() && s >= 0.0) {
             bail!("--noise-scale must be a finite number ≥ 0");
@@ -135,25 +143,25 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         Camera::RmkTop15 => CameraModel::RmkTop15,
         Camera::DigitalFrame => CameraModel::DigitalFrame,
     });
-    let flights = match args.scenario {
+    let flights = match command.scenario {
         Scenario::Paper => {
-            if args.days == 0 {
+            if command.days == 0 {
                 bail!("--days must be ≥ 1");
             }
-            paper_days(&paper_options(args, camera)?, args.days, args.seed)
+            paper_days(&paper_options(args, camera)?, command.days, command.seed)
         }
-        Scenario::Block => vec![block(&block_options(args, camera), args.seed)],
+        Scenario::Block => vec![block(&block_options(args, camera), command.seed)],
     };
-    fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    fs::create_dir_all(&command.out)
+        .with_context(|| format!("cannot create {}", command.out.display()))?;
     for flight in &flights {
-        write_flight(&args.out, flight)?;
+        write_flight(&command.out, flight)?;
     }
-    tracing::info!(flights = flights.len(), out = %args.out.display(), "simulate.written");
+    tracing::info!(flights = flights.len(), out = %command.out.display(), "simulate.written");
     Ok(())
 }
 
-fn paper_options(args: &SimulateArgs, camera: Option<CameraModel>) -> anyhow::Result<PaperOptions> {
+fn paper_options(args: &ScenarioArgs, camera: Option<CameraModel>) -> anyhow::Result<PaperOptions> {
     let mut o = PaperOptions::default();
     if let Some(c) = camera {
         o.camera = c;
@@ -219,7 +227,7 @@ fn paper_options(args: &SimulateArgs, camera: Option<CameraModel>) -> anyhow::Re
     Ok(o)
 }
 
-fn block_options(args: &SimulateArgs, camera: Option<CameraModel>) -> BlockOptions {
+fn block_options(args: &ScenarioArgs, camera: Option<CameraModel>) -> BlockOptions {
     let mut o = BlockOptions::default();
     o.camera = camera.unwrap_or(o.camera);
     o.strips = args.strips.unwrap_or(o.strips);

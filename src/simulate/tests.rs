@@ -146,8 +146,9 @@ fn noiseless_paper_day_reproduces_its_observations() {
         // Observed GNSS = truth + offsets exactly, without noise.
         let (e, t) = (&f.document.exposures[3], &f.truth.exposures[3]);
         let off = f.truth.position_offsets[0].value;
-        for k in 0..3 {
-            assert!((e.position.unwrap()[k] - t.position[k] - off[k]).abs() < 1e-9);
+        let observed = e.position.unwrap();
+        for (k, o) in off.iter().enumerate() {
+            assert!((observed[k] - t.position[k] - o).abs() < 1e-9);
         }
         let ties = f
             .truth
