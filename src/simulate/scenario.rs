@@ -16,8 +16,8 @@ use crate::flight::{
     GroundPointDocument, ObservationDocument, PointRole,
 };
 
-/// Observations closer than this to the format edge are not generated (mm), so that noise and
-/// the deformation can never carry one outside.
+/// Observations closer than this (or 6σ of the image noise) to the format edge are not
+/// generated (mm), so that noise does not carry one outside.
 pub const EDGE_MARGIN_MM: f64 = 0.5;
 
 /// One true exposure: perspective centre and body attitude (radians).
@@ -92,13 +92,14 @@ pub fn assemble(
         .collect();
 
     // (exposure, point, xy) with noiseless xy; tie and check points need two rays.
+    let margin = EDGE_MARGIN_MM.max(6.0 * planting.noise.image_sigma_mm);
     let mut observations: Vec<(usize, usize, [f64; 2])> = Vec::new();
     let mut kept: Vec<ScenePoint> = Vec::with_capacity(points.len());
     for point in points.drain(..) {
         let start = observations.len();
         for e in candidates(&point) {
             if let Some(xy) = project(io, &exposures[e].centre, &cameras[e], &point.xyz) {
-                if io.inside(xy, EDGE_MARGIN_MM) {
+                if io.inside(xy, margin) {
                     observations.push((e, kept.len(), xy));
                 }
             }
@@ -113,8 +114,11 @@ pub fn assemble(
     let points = kept;
     observations.sort_by_key(|&(e, p, _)| (e, p));
     for (_, _, xy) in &mut observations {
-        xy[0] += gauss(rng, planting.noise.image_sigma_mm);
-        xy[1] += gauss(rng, planting.noise.image_sigma_mm);
+        // Noise beyond the 6σ margin is clipped at the format edge (probability ~10⁻⁹).
+        let (hx, hy) = (0.5 * io.format_mm[0], 0.5 * io.format_mm[1]);
+        let [px, py] = io.principal_point_mm;
+        xy[0] = (xy[0] + gauss(rng, planting.noise.image_sigma_mm)).clamp(px - hx, px + hx);
+        xy[1] = (xy[1] + gauss(rng, planting.noise.image_sigma_mm)).clamp(py - hy, py + hy);
     }
 
     let blunders = plant_blunders(

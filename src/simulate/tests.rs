@@ -307,3 +307,68 @@ fn other_cameras_and_four_headings_make_valid_flights() {
         assert!(max_reprojection_error_mm(&f) < 6.0 * 0.005);
     }
 }
+
+#[test]
+fn drifts_follow_the_conventions_and_noise_never_leaves_the_format() {
+    let options = PaperOptions {
+        noise_scale: NoiseScale {
+            image: 0.0,
+            gnss: 0.0,
+            ins: 0.0,
+            ground: 0.0,
+        },
+        position_drift_m_per_s: [0.0, 2e-4, -1e-3],
+        attitude_drift_gon_per_s: [0.0, 0.0, 1e-5],
+        drift_group: crate::flight::GroupMode::Strip,
+        ..Default::default()
+    };
+    let f = paper_days(&options, 1, 8).pop().unwrap();
+    let adjustment = f.document.adjustment.as_ref().unwrap();
+    assert_eq!(
+        adjustment.position_drift,
+        Some(crate::flight::GroupMode::Strip)
+    );
+    let off = f.truth.position_offsets[0].value;
+    for (e, t) in f.document.exposures.iter().zip(&f.truth.exposures) {
+        let d = f
+            .truth
+            .position_drifts
+            .iter()
+            .find(|d| d.group == e.strip)
+            .unwrap();
+        let a = f
+            .truth
+            .attitude_drifts
+            .iter()
+            .find(|d| d.group == e.strip)
+            .unwrap();
+        let dt = e.time_s - d.t_mean_s;
+        let z = e.position.unwrap()[2] - t.position[2];
+        assert!((z - off[2] - d.rate_per_s[2] * dt).abs() < 1e-9);
+        let k = e.attitude.unwrap()[2] - t.attitude[2];
+        assert!((k - a.rate_per_s[2] * dt).abs() < 1e-9);
+    }
+    // t̄ is each strip's own mean exposure time, so the drift averages out per strip.
+    let t1 = &f.truth.position_drifts[0];
+    let strip1: Vec<f64> = f
+        .truth
+        .exposures
+        .iter()
+        .filter(|e| e.strip == t1.group)
+        .map(|e| e.time_s)
+        .collect();
+    assert!((strip1.iter().sum::<f64>() / strip1.len() as f64 - t1.t_mean_s).abs() < 1e-9);
+
+    let noisy = PaperOptions {
+        noise_scale: NoiseScale::uniform(60.0),
+        ..Default::default()
+    };
+    let f = paper_days(&noisy, 1, 8).pop().unwrap();
+    parses(&f.document);
+    assert!(
+        f.document
+            .observations
+            .iter()
+            .all(|o| o.xy_mm[0].abs() <= 115.0 && o.xy_mm[1].abs() <= 115.0)
+    );
+}
