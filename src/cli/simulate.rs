@@ -54,6 +54,7 @@ pub struct SimulateArgs {
     /// Number of calibration days (paper scenario).
     #[arg(long, default_value_t = 8)]
     pub days: usize,
+    /// Seed of every random draw: the same seed gives the same files.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Output directory (created if missing).
@@ -72,6 +73,7 @@ pub struct ScenarioArgs {
     /// Paper scenario: the strips' directions, e.g. `e,w,n,s` (overrides --strips).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub directions: Option<Vec<Direction>>,
+    /// Images per strip (paper default 7, block default 100).
     #[arg(long)]
     pub images_per_strip: Option<usize>,
     /// Tie observations per image.
@@ -91,6 +93,7 @@ pub struct ScenarioArgs {
     /// Multiplies every noise level (0 = noiseless; a priori sigmas stay nominal).
     #[arg(long)]
     pub noise_scale: Option<f64>,
+    /// Installation id written into the documents.
     #[arg(long)]
     pub installation: Option<String>,
     /// Paper scenario: GNSS/INS noise of 0.1 m / 0.005 gon every day (the a priori values)
@@ -104,11 +107,12 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub deformation_um: Option<f64>,
     /// Paper scenario: GNSS position drift a1,b1,c1 (m/s).
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub position_drift: Option<Vec<f64>>,
     /// Paper scenario: attitude drift u1,v1,w1 (gon/s).
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub attitude_drift: Option<Vec<f64>>,
+    /// Paper scenario: whether drifts belong to the block or to each strip.
     #[arg(long, value_enum, default_value = "block")]
     pub drift_group: DriftGroup,
 }
