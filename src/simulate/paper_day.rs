@@ -134,6 +134,8 @@ pub(super) fn paper_day(options: &PaperOptions, k: usize, seed: u64) -> Simulate
     let jump = options.kappa_jump && k == KAPPA_JUMP_DAY && options.strips.len() >= 2;
     let mut position_offsets = Vec::new();
     if options.position_offsets {
+        // Measured minus true: GNSS heights 12–40 cm too high, which an adjustment reports as a
+        // negative height correction like table 1's ΔZ0 = −0.262 m (sign reading assumed).
         let c0 = uniform(&mut rng, 0.12, 0.40);
         let (mut a0, mut b0) = (0.0, 0.0);
         if uniform(&mut rng, 0.0, 1.0) < 0.5 {
