@@ -54,17 +54,26 @@ pub struct SimulateArgs {
     /// Number of calibration days (paper scenario).
     #[arg(long, default_value_t = 8)]
     pub days: usize,
+    /// Seed of every random draw: the same seed gives the same files.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Output directory (created if missing).
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub options: Box<ScenarioArgs>,
+}
+
+/// What a scenario may be tuned by; each unset option keeps the scenario's default.
+#[derive(Debug, clap::Args)]
+pub struct ScenarioArgs {
     /// Number of strips (alternating east and west).
     #[arg(long)]
     pub strips: Option<usize>,
     /// Paper scenario: the strips' directions, e.g. `e,w,n,s` (overrides --strips).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub directions: Option<Vec<Direction>>,
+    /// Images per strip (paper default 7, block default 100).
     #[arg(long)]
     pub images_per_strip: Option<usize>,
     /// Tie observations per image.
@@ -84,6 +93,7 @@ pub struct SimulateArgs {
     /// Multiplies every noise level (0 = noiseless; a priori sigmas stay nominal).
     #[arg(long)]
     pub noise_scale: Option<f64>,
+    /// Installation id written into the documents.
     #[arg(long)]
     pub installation: Option<String>,
     /// Paper scenario: GNSS/INS noise of 0.1 m / 0.005 gon every day (the a priori values)
@@ -97,11 +107,12 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub deformation_um: Option<f64>,
     /// Paper scenario: GNSS position drift a1,b1,c1 (m/s).
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub position_drift: Option<Vec<f64>>,
     /// Paper scenario: attitude drift u1,v1,w1 (gon/s).
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub attitude_drift: Option<Vec<f64>>,
+    /// Paper scenario: whether drifts belong to the block or to each strip.
     #[arg(long, value_enum, default_value = "block")]
     pub drift_group: DriftGroup,
 }
@@ -116,7 +127,8 @@ pub fn run(args: SimulateArgs) -> ExitCode {
     }
 }
 
-fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
+fn simulate(command: &SimulateArgs) -> anyhow::Result<()> {
+    let args = &*command.options;
     if let Some(s) = args.noise_scale {
         if !(s.is_finite() && s >= 0.0) {
             bail!("--noise-scale must be a finite number ≥ 0");
@@ -135,25 +147,25 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         Camera::RmkTop15 => CameraModel::RmkTop15,
         Camera::DigitalFrame => CameraModel::DigitalFrame,
     });
-    let flights = match args.scenario {
+    let flights = match command.scenario {
         Scenario::Paper => {
-            if args.days == 0 {
+            if command.days == 0 {
                 bail!("--days must be ≥ 1");
             }
-            paper_days(&paper_options(args, camera)?, args.days, args.seed)
+            paper_days(&paper_options(args, camera)?, command.days, command.seed)
         }
-        Scenario::Block => vec![block(&block_options(args, camera), args.seed)],
+        Scenario::Block => vec![block(&block_options(args, camera), command.seed)],
     };
-    fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    fs::create_dir_all(&command.out)
+        .with_context(|| format!("cannot create {}", command.out.display()))?;
     for flight in &flights {
-        write_flight(&args.out, flight)?;
+        write_flight(&command.out, flight)?;
     }
-    tracing::info!(flights = flights.len(), out = %args.out.display(), "simulate.written");
+    tracing::info!(flights = flights.len(), out = %command.out.display(), "simulate.written");
     Ok(())
 }
 
-fn paper_options(args: &SimulateArgs, camera: Option<CameraModel>) -> anyhow::Result<PaperOptions> {
+fn paper_options(args: &ScenarioArgs, camera: Option<CameraModel>) -> anyhow::Result<PaperOptions> {
     let mut o = PaperOptions::default();
     if let Some(c) = camera {
         o.camera = c;
@@ -219,7 +231,7 @@ fn paper_options(args: &SimulateArgs, camera: Option<CameraModel>) -> anyhow::Re
     Ok(o)
 }
 
-fn block_options(args: &SimulateArgs, camera: Option<CameraModel>) -> BlockOptions {
+fn block_options(args: &ScenarioArgs, camera: Option<CameraModel>) -> BlockOptions {
     let mut o = BlockOptions::default();
     o.camera = camera.unwrap_or(o.camera);
     o.strips = args.strips.unwrap_or(o.strips);
