@@ -1,1 +1,9 @@
-//! (being built)
+//! The durable job queue: jobs live in the store ([`crate::store::Store::claim_job`] and
+//! friends), a [`WorkerPool`] claims and runs them, [`runner`] turns one claimed job into a
+//! result or a classified failure.
+
+pub mod runner;
+mod worker;
+
+pub use runner::JobError;
+pub use worker::{PoolOptions, WorkerPool};

@@ -1,0 +1,414 @@
+//! The worker pool: a semaphore of N permits, a `JoinSet` of running jobs, a cancellation
+//! token, and a drain timeout after which what still runs is put back in the queue.
+
+use std::collections::HashSet;
+use std::panic::AssertUnwindSafe;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::sync::{Notify, Semaphore};
+use tokio::task::JoinSet;
+use tokio_util::sync::CancellationToken;
+use tracing::Instrument;
+
+use super::runner::{JobError, panic_message, run_engine};
+use crate::adjust::AdjustmentResult;
+use crate::flight::FlightDefaults;
+use crate::store::{ClaimedJob, JobId, JobState, ResultColumns, Store};
+use crate::telemetry::spawn_blocking_in_span;
+
+/// How the pool runs.
+#[derive(Debug, Clone)]
+pub struct PoolOptions {
+    pub workers: usize,
+    /// Idle workers look for due jobs at least this often (retries become due silently).
+    pub poll_interval: Duration,
+    /// On cancellation, how long running jobs may finish.
+    pub drain_timeout: Duration,
+    /// First retry delay; doubled on each further attempt.
+    pub retry_base: Duration,
+}
+
+/// What runs a claimed job: [`run_engine`] in the service, a stand-in in the pool's tests.
+pub type Engine =
+    Arc<dyn Fn(&ClaimedJob, &FlightDefaults) -> Result<AdjustmentResult, JobError> + Send + Sync>;
+
+/// Runs queued jobs until cancelled.
+#[derive(Clone)]
+pub struct WorkerPool {
+    store: Store,
+    defaults: Arc<FlightDefaults>,
+    options: PoolOptions,
+    wake: Arc<Notify>,
+    engine: Engine,
+}
+
+impl std::fmt::Debug for WorkerPool {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WorkerPool")
+            .field("options", &self.options)
+            .finish_non_exhaustive()
+    }
+}
+
+impl WorkerPool {
+    /// `defaults`: the service's fallback sigmas and options (installation settings win).
+    pub fn new(store: Store, defaults: FlightDefaults, options: PoolOptions) -> Self {
+        Self::with_engine(store, defaults, options, Arc::new(run_engine))
+    }
+
+    /// A pool that runs `engine` instead of the adjustment.
+    pub fn with_engine(
+        store: Store,
+        defaults: FlightDefaults,
+        options: PoolOptions,
+        engine: Engine,
+    ) -> Self {
+        Self {
+            store,
+            defaults: Arc::new(defaults),
+            options,
+            wake: Arc::new(Notify::new()),
+            engine,
+        }
+    }
+
+    /// Wakes an idle pool at once (after an ingest) instead of at the next poll.
+    pub fn waker(&self) -> Arc<Notify> {
+        self.wake.clone()
+    }
+
+    /// Claims and runs jobs, at most `workers` at once, until `cancel` fires; then lets
+    /// running jobs finish within the drain timeout and re-queues the rest.
+    pub async fn run(self, cancel: CancellationToken) {
+        let permits = Arc::new(Semaphore::new(self.options.workers.max(1)));
+        let in_flight: Arc<Mutex<HashSet<JobId>>> = Arc::default();
+        let mut running = JoinSet::new();
+        tracing::info!(workers = self.options.workers, "worker pool started");
+        loop {
+            while running.try_join_next().is_some() {}
+            let permit = tokio::select! {
+                () = cancel.cancelled() => break,
+                permit = permits.clone().acquire_owned() => permit.expect("the semaphore is never closed"),
+            };
+            let job = match self.store.claim_job().await {
+                Ok(job) => job,
+                Err(e) => {
+                    tracing::error!(error = %e, "claiming a job failed");
+                    None
+                }
+            };
+            let Some(job) = job else {
+                drop(permit);
+                tokio::select! {
+                    () = cancel.cancelled() => break,
+                    () = self.wake.notified() => {}
+                    () = tokio::time::sleep(self.options.poll_interval) => {}
+                }
+                continue;
+            };
+            in_flight.lock().expect("not poisoned").insert(job.id);
+            let this = self.clone();
+            let in_flight = in_flight.clone();
+            running.spawn(async move {
+                let id = job.id;
+                this.process(job).await;
+                in_flight.lock().expect("not poisoned").remove(&id);
+                drop(permit);
+            });
+        }
+        self.drain(running, in_flight).await;
+    }
+
+    async fn drain(&self, mut running: JoinSet<()>, in_flight: Arc<Mutex<HashSet<JobId>>>) {
+        let pending = running.len();
+        if pending > 0 {
+            tracing::info!(
+                jobs = pending,
+                drain_timeout_ms = self.options.drain_timeout.as_millis() as u64,
+                "draining"
+            );
+        }
+        let drained = tokio::time::timeout(self.options.drain_timeout, async {
+            while running.join_next().await.is_some() {}
+        })
+        .await;
+        if drained.is_err() {
+            running.abort_all();
+            let left: Vec<JobId> = in_flight.lock().expect("not poisoned").drain().collect();
+            for id in left {
+                match self.store.release_job(id).await {
+                    Ok(_) => tracing::warn!(job.id = %id, "drain timeout: job left queued"),
+                    Err(e) => {
+                        tracing::error!(job.id = %id, error = %e, "could not re-queue; it is re-queued at the next start")
+                    }
+                }
+            }
+        }
+        tracing::info!("worker pool stopped");
+    }
+
+    /// Runs one claimed job and records its outcome; never panics.
+    async fn process(&self, job: ClaimedJob) {
+        let span = tracing::info_span!(
+            "job",
+            job.id = %job.id,
+            installation = %job.flight.installation,
+            flight_id = %job.flight.flight_id,
+            attempt = job.attempts,
+        );
+        async move {
+            let started = Instant::now();
+            let id = job.id;
+            let attempts = u32::try_from(job.attempts).unwrap_or(u32::MAX);
+            let outcome = self.adjust_and_store(job).await;
+            let duration = started.elapsed();
+            let duration_ms = duration.as_millis() as u64;
+            metrics::histogram!("dgcal_job_duration_seconds").record(duration.as_secs_f64());
+            let error = match outcome {
+                Ok(()) => {
+                    metrics::counter!("dgcal_jobs_total", "outcome" => "succeeded").increment(1);
+                    tracing::info!(duration_ms, "job succeeded");
+                    return;
+                }
+                Err(error) => error,
+            };
+            let retry_in = error
+                .is_retryable()
+                .then(|| self.options.retry_base * 2u32.saturating_pow(attempts.saturating_sub(1)));
+            metrics::counter!("dgcal_job_failures_total", "kind" => error.kind()).increment(1);
+            match self.store.fail_job(id, &error.to_string(), retry_in).await {
+                Ok(Some(JobState::Queued)) => {
+                    metrics::counter!("dgcal_jobs_total", "outcome" => "retried").increment(1);
+                    tracing::warn!(duration_ms, error = %error, "job failed, will retry");
+                }
+                Ok(_) => {
+                    metrics::counter!("dgcal_jobs_total", "outcome" => "failed").increment(1);
+                    tracing::warn!(duration_ms, error = %error, "job failed");
+                }
+                // Left `running`: the next start re-queues it.
+                Err(e) => tracing::error!(error = %error, store_error = %e, "job failed and its failure could not be recorded"),
+            }
+        }
+        .instrument(span)
+        .await;
+    }
+
+    async fn adjust_and_store(&self, job: ClaimedJob) -> Result<(), JobError> {
+        let id = job.id;
+        let defaults = self.defaults.clone();
+        let run = self.engine.clone();
+        let engine = spawn_blocking_in_span(move || {
+            std::panic::catch_unwind(AssertUnwindSafe(|| run(&job, &defaults)))
+        });
+        let result = match engine.await {
+            Ok(Ok(result)) => result?,
+            Ok(Err(panic)) => return Err(JobError::Panic(panic_message(panic.as_ref()))),
+            Err(join) => return Err(JobError::Interrupted(join.to_string())),
+        };
+        metrics::histogram!("dgcal_adjustment_iterations").record(f64::from(result.iterations));
+        tracing::info!(
+            adjust.iterations = result.iterations,
+            adjust.converged = result.converged,
+            adjust.sigma0 = result.sigma0,
+            "adjusted"
+        );
+        let columns = ResultColumns::from_result(&result)?;
+        let json = serde_json::to_string(&result).map_err(|e| {
+            JobError::Store(crate::store::StoreError::Constraint(format!(
+                "result does not serialise: {e}"
+            )))
+        })?;
+        if !self.store.complete_job(id, &columns, &json).await? {
+            tracing::warn!("job was no longer running; result discarded (it runs again)");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::testing::temp_store;
+    use crate::store::{IngestOutcome, NewFlight};
+
+    fn options(workers: usize) -> PoolOptions {
+        PoolOptions {
+            workers,
+            poll_interval: Duration::from_millis(20),
+            drain_timeout: Duration::from_secs(5),
+            retry_base: Duration::from_millis(10),
+        }
+    }
+
+    async fn ingest(store: &Store, flight_id: &str, document: &[u8]) -> JobId {
+        let sha = crate::settings::sha256_hex(document);
+        let flight = NewFlight {
+            installation: "inst",
+            flight_id,
+            day: "2001-01-29".parse().unwrap(),
+            angle_unit: "gon",
+            document,
+            sha256: &sha,
+        };
+        let IngestOutcome::Queued(job) = store.ingest_flight(&flight, 100, 3).await.unwrap() else {
+            panic!()
+        };
+        job
+    }
+
+    async fn wait_until_settled(store: &Store, n: i64) -> crate::store::QueueCounts {
+        for _ in 0..500 {
+            let c = store.queue_counts().await.unwrap();
+            if c.succeeded + c.failed == n {
+                return c;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        panic!(
+            "jobs did not settle: {:?}",
+            store.queue_counts().await.unwrap()
+        );
+    }
+
+    #[tokio::test]
+    async fn fatal_failures_end_failed_once_with_their_error_and_the_pool_drains() {
+        let (store, _dir) = temp_store().await;
+        let mut jobs = Vec::new();
+        for i in 0..5 {
+            // Not a flight document: the runner refuses it without retrying.
+            jobs.push(
+                ingest(
+                    &store,
+                    &format!("f{i}"),
+                    format!("{{\"n\": {i}}}").as_bytes(),
+                )
+                .await,
+            );
+        }
+        let pool = WorkerPool::new(store.clone(), FlightDefaults::default(), options(2));
+        let cancel = CancellationToken::new();
+        let task = tokio::spawn(pool.run(cancel.clone()));
+        let counts = wait_until_settled(&store, 5).await;
+        assert_eq!(counts.failed, 5);
+        for job in jobs {
+            let view = store.get_job(job).await.unwrap().unwrap();
+            assert_eq!(view.attempts, 1, "not retried");
+            assert!(view.error.unwrap().contains("flight document refused"));
+        }
+        cancel.cancel();
+        tokio::time::timeout(Duration::from_secs(5), task)
+            .await
+            .unwrap()
+            .unwrap();
+    }
+
+    #[tokio::test]
+    async fn a_panic_fails_only_its_job_and_results_are_committed_once() {
+        let (store, _dir) = temp_store().await;
+        let mut jobs = Vec::new();
+        for i in 0..6 {
+            jobs.push(ingest(&store, &format!("f{i}"), format!("{i}").as_bytes()).await);
+        }
+        // Job documents "3" panic; the others succeed with a result naming their flight.
+        let engine: Engine = Arc::new(|job: &ClaimedJob, _: &FlightDefaults| {
+            if job.flight.document == b"3" {
+                panic!("engine bug on {}", job.flight.flight_id);
+            }
+            let mut r = crate::store::results::tests::sample_result(1.0);
+            r.flight_id.clone_from(&job.flight.flight_id);
+            Ok(r)
+        });
+        let pool =
+            WorkerPool::with_engine(store.clone(), FlightDefaults::default(), options(3), engine);
+        let cancel = CancellationToken::new();
+        let task = tokio::spawn(pool.run(cancel.clone()));
+        let counts = wait_until_settled(&store, 6).await;
+        assert_eq!((counts.succeeded, counts.failed), (5, 1));
+        let failed = store.get_job(jobs[3]).await.unwrap().unwrap();
+        assert_eq!(
+            failed.error.as_deref(),
+            Some("the engine panicked: engine bug on f3")
+        );
+        for (i, job) in jobs.iter().enumerate().filter(|(i, _)| *i != 3) {
+            let json: serde_json::Value =
+                serde_json::from_str(&store.job_result(*job).await.unwrap().unwrap()).unwrap();
+            assert_eq!(json["flight_id"], format!("f{i}"));
+            assert_eq!(
+                store
+                    .result_history("inst", &format!("f{i}"))
+                    .await
+                    .unwrap()
+                    .len(),
+                1
+            );
+        }
+        cancel.cancel();
+        task.await.unwrap();
+    }
+
+    #[tokio::test]
+    async fn shutdown_past_the_drain_timeout_leaves_the_running_job_queued() {
+        let (store, _dir) = temp_store().await;
+        let job = ingest(&store, "slow", b"slow").await;
+        let engine: Engine = Arc::new(|_: &ClaimedJob, _: &FlightDefaults| {
+            std::thread::sleep(Duration::from_millis(600));
+            Ok(crate::store::results::tests::sample_result(1.0))
+        });
+        let mut opts = options(1);
+        opts.drain_timeout = Duration::from_millis(50);
+        let pool = WorkerPool::with_engine(store.clone(), FlightDefaults::default(), opts, engine);
+        let cancel = CancellationToken::new();
+        let task = tokio::spawn(pool.run(cancel.clone()));
+        while store.queue_counts().await.unwrap().running == 0 {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        cancel.cancel();
+        task.await.unwrap();
+        assert_eq!(
+            store.get_job(job).await.unwrap().unwrap().state,
+            JobState::Queued
+        );
+        // The abandoned computation finishes later and must not store a result.
+        tokio::time::sleep(Duration::from_millis(800)).await;
+        assert!(store.job_result(job).await.unwrap().is_none());
+        assert_eq!(
+            store.get_job(job).await.unwrap().unwrap().state,
+            JobState::Queued
+        );
+    }
+
+    #[tokio::test]
+    async fn the_real_document_reaches_the_engine() {
+        let Ok(document) = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../shared/external/sxb/sxb-w-op0.flight.json"
+        )) else {
+            panic!("the shared sxb flight is missing");
+        };
+        let (store, _dir) = temp_store().await;
+        let job = ingest(&store, "sxb", &document).await;
+        let pool = WorkerPool::new(store.clone(), FlightDefaults::default(), options(1));
+        let cancel = CancellationToken::new();
+        let task = tokio::spawn(pool.run(cancel.clone()));
+        wait_until_settled(&store, 1).await;
+        let view = store.get_job(job).await.unwrap().unwrap();
+        match view.state {
+            JobState::Succeeded => {
+                let result: serde_json::Value =
+                    serde_json::from_str(&store.job_result(job).await.unwrap().unwrap()).unwrap();
+                assert!(result["boresight"]["kappa"]["sigma"].as_f64().unwrap() > 0.0);
+            }
+            // Until the engine lands: refused by the engine, not by validation.
+            _ => assert!(
+                view.error
+                    .as_deref()
+                    .unwrap_or("")
+                    .starts_with("adjustment:"),
+                "{view:?}"
+            ),
+        }
+        cancel.cancel();
+        task.await.unwrap();
+    }
+}

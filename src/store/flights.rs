@@ -1,0 +1,363 @@
+//! Flights: the document as posted and the job that adjusts it, stored in one transaction.
+
+use chrono::NaiveDate;
+use serde::Serialize;
+use sqlx::Row;
+
+use super::jobs::JobId;
+use super::{BEGIN_WRITE, Backend, Store, StoreError};
+use crate::flight::AdjustmentDocument;
+
+/// A validated flight ready to store.
+#[derive(Debug, Clone)]
+pub struct NewFlight<'a> {
+    pub installation: &'a str,
+    pub flight_id: &'a str,
+    pub day: NaiveDate,
+    pub angle_unit: &'a str,
+    /// The body exactly as received.
+    pub document: &'a [u8],
+    /// Lower-case hex SHA-256 of `document`.
+    pub sha256: &'a str,
+}
+
+/// What an ingest (or a rerun request) came to.
+#[derive(Debug, Clone, PartialEq)]
+pub enum IngestOutcome {
+    /// Stored and queued now.
+    Queued(JobId),
+    /// The same document was posted before: its latest job.
+    Repeat(JobId),
+    /// The flight_id exists with another document (its digest).
+    Conflict { existing_sha256: String },
+    /// The queue holds `queued` jobs already, at or past its bound.
+    QueueFull { queued: i64 },
+    /// Rerun of a flight that does not exist.
+    UnknownFlight,
+}
+
+/// One row of a flight listing, with its latest job.
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct FlightSummary {
+    pub flight_id: String,
+    pub day: String,
+    pub angle_unit: String,
+    pub sha256: String,
+    pub received_at: String,
+    pub latest_job: Option<i64>,
+    pub latest_state: Option<String>,
+    /// Jobs that ran or will run on it (ingest plus reruns).
+    pub jobs: i64,
+}
+
+/// A flight's stored document, for a worker.
+#[derive(Debug, Clone)]
+pub struct StoredFlight {
+    pub row_id: i64,
+    pub installation: String,
+    pub flight_id: String,
+    pub document: Vec<u8>,
+}
+
+async fn queued_count(conn: &mut sqlx::SqliteConnection) -> Result<i64, StoreError> {
+    Ok(
+        sqlx::query_scalar("select count(*) from jobs where state = 'queued'")
+            .fetch_one(conn)
+            .await?,
+    )
+}
+
+async fn insert_job(
+    conn: &mut sqlx::SqliteConnection,
+    flight: i64,
+    max_attempts: u32,
+    options_override: Option<&str>,
+) -> Result<JobId, StoreError> {
+    let id: i64 = sqlx::query_scalar(
+        "insert into jobs (flight, max_attempts, options_override) values (?, ?, ?) returning id",
+    )
+    .bind(flight)
+    .bind(i64::from(max_attempts))
+    .bind(options_override)
+    .fetch_one(conn)
+    .await?;
+    Ok(JobId(id))
+}
+
+impl Store {
+    /// Stores `flight` and a queued job for it in one `BEGIN IMMEDIATE` transaction; the
+    /// installation is created on first use. Idempotent on (installation, flight_id).
+    pub async fn ingest_flight(
+        &self,
+        flight: &NewFlight<'_>,
+        queue_bound: u64,
+        max_attempts: u32,
+    ) -> Result<IngestOutcome, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
+        let existing = sqlx::query(
+            "select f.sha256, (select max(j.id) from jobs j where j.flight = f.id) as job
+             from flights f where f.installation = ? and f.flight_id = ?",
+        )
+        .bind(flight.installation)
+        .bind(flight.flight_id)
+        .fetch_optional(&mut *tx)
+        .await?;
+        if let Some(row) = existing {
+            let sha: String = row.try_get("sha256")?;
+            if sha != flight.sha256 {
+                return Ok(IngestOutcome::Conflict {
+                    existing_sha256: sha,
+                });
+            }
+            let job: i64 = row.try_get("job")?;
+            return Ok(IngestOutcome::Repeat(JobId(job)));
+        }
+        let queued = queued_count(&mut tx).await?;
+        if queued >= i64::try_from(queue_bound).unwrap_or(i64::MAX) {
+            return Ok(IngestOutcome::QueueFull { queued });
+        }
+        sqlx::query("insert into installations (name) values (?) on conflict (name) do nothing")
+            .bind(flight.installation)
+            .execute(&mut *tx)
+            .await?;
+        let row_id: i64 = sqlx::query_scalar(
+            "insert into flights (installation, flight_id, day, angle_unit, document, sha256)
+             values (?, ?, ?, ?, ?, ?) returning id",
+        )
+        .bind(flight.installation)
+        .bind(flight.flight_id)
+        .bind(flight.day.to_string())
+        .bind(flight.angle_unit)
+        .bind(flight.document)
+        .bind(flight.sha256)
+        .fetch_one(&mut *tx)
+        .await?;
+        let job = insert_job(&mut tx, row_id, max_attempts, None).await?;
+        tx.commit().await?;
+        Ok(IngestOutcome::Queued(job))
+    }
+
+    /// Queues another adjustment of a stored flight, `options` winning over the document's
+    /// own `adjustment`. Earlier results stay.
+    pub async fn enqueue_rerun(
+        &self,
+        installation: &str,
+        flight_id: &str,
+        options: Option<&AdjustmentDocument>,
+        queue_bound: u64,
+        max_attempts: u32,
+    ) -> Result<IngestOutcome, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let options = options
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(|e| StoreError::corrupt("rerun options", e))?;
+        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
+        let row_id: Option<i64> =
+            sqlx::query_scalar("select id from flights where installation = ? and flight_id = ?")
+                .bind(installation)
+                .bind(flight_id)
+                .fetch_optional(&mut *tx)
+                .await?;
+        let Some(row_id) = row_id else {
+            return Ok(IngestOutcome::UnknownFlight);
+        };
+        let queued = queued_count(&mut tx).await?;
+        if queued >= i64::try_from(queue_bound).unwrap_or(i64::MAX) {
+            return Ok(IngestOutcome::QueueFull { queued });
+        }
+        let job = insert_job(&mut tx, row_id, max_attempts, options.as_deref()).await?;
+        tx.commit().await?;
+        Ok(IngestOutcome::Queued(job))
+    }
+
+    /// Flights of `installation` with `from <= day <= to` (either bound optional), by day.
+    pub async fn list_flights(
+        &self,
+        installation: &str,
+        from: Option<NaiveDate>,
+        to: Option<NaiveDate>,
+    ) -> Result<Vec<FlightSummary>, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let rows = sqlx::query(
+            "select f.flight_id, f.day, f.angle_unit, f.sha256, f.received_at,
+                    j.id as latest_job, j.state as latest_state,
+                    (select count(*) from jobs c where c.flight = f.id) as jobs
+             from flights f
+             left join jobs j on j.id = (select max(id) from jobs where flight = f.id)
+             where f.installation = ?1
+               and (?2 is null or f.day >= ?2) and (?3 is null or f.day <= ?3)
+             order by f.day, f.flight_id",
+        )
+        .bind(installation)
+        .bind(from.map(|d| d.to_string()))
+        .bind(to.map(|d| d.to_string()))
+        .fetch_all(pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(FlightSummary {
+                    flight_id: r.try_get("flight_id")?,
+                    day: r.try_get("day")?,
+                    angle_unit: r.try_get("angle_unit")?,
+                    sha256: r.try_get("sha256")?,
+                    received_at: r.try_get("received_at")?,
+                    latest_job: r.try_get("latest_job")?,
+                    latest_state: r.try_get("latest_state")?,
+                    jobs: r.try_get("jobs")?,
+                })
+            })
+            .collect()
+    }
+
+    /// Total flights stored (all installations).
+    pub async fn count_flights(&self) -> Result<i64, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        Ok(sqlx::query_scalar("select count(*) from flights")
+            .fetch_one(pool)
+            .await?)
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::store::testing::temp_store;
+
+    pub fn new_flight<'a>(
+        flight_id: &'a str,
+        day: &str,
+        document: &'a [u8],
+        sha: &'a str,
+    ) -> NewFlight<'a> {
+        NewFlight {
+            installation: "top30",
+            flight_id,
+            day: day.parse().unwrap(),
+            angle_unit: "gon",
+            document,
+            sha256: sha,
+        }
+    }
+
+    #[tokio::test]
+    async fn ingest_is_idempotent_and_detects_conflicts() {
+        let (store, _dir) = temp_store().await;
+        let a = store
+            .ingest_flight(&new_flight("f1", "2001-01-29", b"{}", "aa"), 10, 3)
+            .await
+            .unwrap();
+        let IngestOutcome::Queued(job) = a else {
+            panic!("{a:?}")
+        };
+        let again = store
+            .ingest_flight(&new_flight("f1", "2001-01-29", b"{}", "aa"), 10, 3)
+            .await
+            .unwrap();
+        assert_eq!(again, IngestOutcome::Repeat(job));
+        let other = store
+            .ingest_flight(&new_flight("f1", "2001-01-29", b"{ }", "bb"), 10, 3)
+            .await
+            .unwrap();
+        assert_eq!(
+            other,
+            IngestOutcome::Conflict {
+                existing_sha256: "aa".into()
+            }
+        );
+        assert_eq!(store.count_flights().await.unwrap(), 1);
+        assert_eq!(store.queue_counts().await.unwrap().queued, 1);
+        // Created on first use.
+        assert_eq!(
+            store
+                .get_installation("top30")
+                .await
+                .unwrap()
+                .unwrap()
+                .flights,
+            1
+        );
+    }
+
+    #[tokio::test]
+    async fn a_full_queue_refuses_and_stores_nothing() {
+        let (store, _dir) = temp_store().await;
+        store
+            .ingest_flight(&new_flight("f1", "2001-01-29", b"1", "a1"), 2, 3)
+            .await
+            .unwrap();
+        store
+            .ingest_flight(&new_flight("f2", "2001-01-30", b"2", "a2"), 2, 3)
+            .await
+            .unwrap();
+        let full = store
+            .ingest_flight(&new_flight("f3", "2001-01-31", b"3", "a3"), 2, 3)
+            .await
+            .unwrap();
+        assert_eq!(full, IngestOutcome::QueueFull { queued: 2 });
+        assert_eq!(store.count_flights().await.unwrap(), 2);
+        // A repeat is still answered while full: it adds nothing.
+        let repeat = store
+            .ingest_flight(&new_flight("f1", "2001-01-29", b"1", "a1"), 2, 3)
+            .await
+            .unwrap();
+        assert!(matches!(repeat, IngestOutcome::Repeat(_)));
+    }
+
+    #[tokio::test]
+    async fn list_filters_by_day_and_shows_the_latest_job() {
+        let (store, _dir) = temp_store().await;
+        for (id, day) in [
+            ("a", "2001-01-29"),
+            ("b", "2001-02-05"),
+            ("c", "2001-03-01"),
+        ] {
+            store
+                .ingest_flight(&new_flight(id, day, id.as_bytes(), id), 10, 3)
+                .await
+                .unwrap();
+        }
+        let rerun = store
+            .enqueue_rerun("top30", "b", None, 10, 3)
+            .await
+            .unwrap();
+        let IngestOutcome::Queued(rerun) = rerun else {
+            panic!()
+        };
+        let some = store
+            .list_flights(
+                "top30",
+                Some("2001-02-01".parse().unwrap()),
+                Some("2001-03-01".parse().unwrap()),
+            )
+            .await
+            .unwrap();
+        assert_eq!(
+            some.iter()
+                .map(|f| f.flight_id.as_str())
+                .collect::<Vec<_>>(),
+            ["b", "c"]
+        );
+        assert_eq!(some[0].latest_job, Some(rerun.0));
+        assert_eq!(some[0].jobs, 2);
+        assert_eq!(
+            store.list_flights("top30", None, None).await.unwrap().len(),
+            3
+        );
+        assert!(
+            store
+                .list_flights("other", None, None)
+                .await
+                .unwrap()
+                .is_empty()
+        );
+        assert_eq!(
+            store
+                .enqueue_rerun("top30", "zz", None, 10, 3)
+                .await
+                .unwrap(),
+            IngestOutcome::UnknownFlight
+        );
+    }
+}

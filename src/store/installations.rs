@@ -1,0 +1,236 @@
+//! Installations: created on first use, configured with `PUT /v1/installations/{name}`.
+
+use serde::{Deserialize, Serialize};
+use sqlx::Row;
+
+use super::{BEGIN_WRITE, Backend, Store, StoreError};
+use crate::flight::{
+    AdjustmentDocument, AngleUnit, CameraDocument, FlightDefaults, PriorSigmas, merge_adjustment,
+};
+
+/// What an installation's flights fall back on, and what it is.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct InstallationSettings {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// Default adjustment options (flight-v1.md `adjustment`), over the service's.
+    #[serde(default)]
+    #[schema(value_type = Object)]
+    pub adjustment: AdjustmentDocument,
+    /// Default a priori sigmas, over the service's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub priors: Option<PriorSettings>,
+    /// The nominal camera of this mounting, for reference.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub camera: Option<CameraDocument>,
+    /// The installation this one replaces (re-mounting the IMU starts a new installation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub supersedes: Option<String>,
+}
+
+/// A priori sigmas of the GNSS/INS observations where an exposure gives none.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PriorSettings {
+    pub sigma_position_m: [f64; 3],
+    /// In `angle_unit`.
+    pub sigma_attitude: [f64; 3],
+    #[schema(value_type = String)]
+    pub angle_unit: AngleUnit,
+}
+
+impl InstallationSettings {
+    /// The installation's settings over the service's defaults, field by field.
+    pub fn flight_defaults(&self, service: &FlightDefaults) -> FlightDefaults {
+        let priors = self.priors.map_or(service.priors, |p| PriorSigmas {
+            position_m: p.sigma_position_m,
+            attitude_rad: p.sigma_attitude.map(|s| s * p.angle_unit.to_rad()),
+        });
+        FlightDefaults {
+            priors,
+            adjustment: merge_adjustment(&self.adjustment, &service.adjustment),
+        }
+    }
+}
+
+/// An installation as stored.
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct Installation {
+    pub name: String,
+    pub settings: InstallationSettings,
+    pub created_at: String,
+    pub updated_at: String,
+    /// Flights posted for it.
+    pub flights: i64,
+}
+
+const SELECT: &str = "select name, settings, created_at, updated_at,
+        (select count(*) from flights f where f.installation = i.name) as flights
+    from installations i";
+
+fn decode(row: &sqlx::sqlite::SqliteRow) -> Result<Installation, StoreError> {
+    let settings: String = row.try_get("settings")?;
+    Ok(Installation {
+        name: row.try_get("name")?,
+        settings: serde_json::from_str(&settings)
+            .map_err(|e| StoreError::corrupt("installation settings", e))?,
+        created_at: row.try_get("created_at")?,
+        updated_at: row.try_get("updated_at")?,
+        flights: row.try_get("flights")?,
+    })
+}
+
+impl Store {
+    /// Creates or replaces the settings of `name`. `supersedes` must name an existing
+    /// installation other than `name`.
+    pub async fn put_installation(
+        &self,
+        name: &str,
+        settings: &InstallationSettings,
+    ) -> Result<Installation, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        if settings.supersedes.as_deref() == Some(name) {
+            return Err(StoreError::Constraint(
+                "an installation cannot supersede itself".into(),
+            ));
+        }
+        let json = serde_json::to_string(settings)
+            .map_err(|e| StoreError::corrupt("installation settings", e))?;
+        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
+        if let Some(previous) = &settings.supersedes {
+            let exists: Option<i64> =
+                sqlx::query_scalar("select 1 from installations where name = ?")
+                    .bind(previous)
+                    .fetch_optional(&mut *tx)
+                    .await?;
+            if exists.is_none() {
+                return Err(StoreError::Constraint(format!(
+                    "supersedes: no installation {previous:?}"
+                )));
+            }
+        }
+        sqlx::query(
+            "insert into installations (name, description, settings, supersedes) values (?, ?, ?, ?)
+             on conflict (name) do update set description = excluded.description,
+                 settings = excluded.settings, supersedes = excluded.supersedes,
+                 updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
+        )
+        .bind(name)
+        .bind(&settings.description)
+        .bind(&json)
+        .bind(&settings.supersedes)
+        .execute(&mut *tx)
+        .await?;
+        let row = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} where name = ?")))
+            .bind(name)
+            .fetch_one(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        decode(&row)
+    }
+
+    pub async fn get_installation(&self, name: &str) -> Result<Option<Installation>, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let row = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} where name = ?")))
+            .bind(name)
+            .fetch_optional(pool)
+            .await?;
+        row.as_ref().map(decode).transpose()
+    }
+
+    pub async fn list_installations(&self) -> Result<Vec<Installation>, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let rows = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} order by name")))
+            .fetch_all(pool)
+            .await?;
+        rows.iter().map(decode).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::flight::GroupMode;
+    use crate::store::testing::temp_store;
+
+    #[tokio::test]
+    async fn put_get_list_and_supersede() {
+        let (store, _dir) = temp_store().await;
+        let top30 = InstallationSettings {
+            description: Some("RMK Top30".into()),
+            ..Default::default()
+        };
+        store.put_installation("top30", &top30).await.unwrap();
+        let top15 = InstallationSettings {
+            description: Some("RMK Top15, IMU re-mounted".into()),
+            supersedes: Some("top30".into()),
+            adjustment: AdjustmentDocument {
+                position_offsets: Some(GroupMode::Block),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let stored = store.put_installation("top15", &top15).await.unwrap();
+        assert_eq!(stored.settings, top15);
+        assert_eq!(stored.flights, 0);
+        let all = store.list_installations().await.unwrap();
+        assert_eq!(
+            all.iter().map(|i| i.name.as_str()).collect::<Vec<_>>(),
+            ["top15", "top30"]
+        );
+        assert!(store.get_installation("nope").await.unwrap().is_none());
+
+        let bad = InstallationSettings {
+            supersedes: Some("unknown".into()),
+            ..Default::default()
+        };
+        assert!(matches!(
+            store.put_installation("x", &bad).await,
+            Err(StoreError::Constraint(_))
+        ));
+        let own = InstallationSettings {
+            supersedes: Some("x".into()),
+            ..Default::default()
+        };
+        assert!(matches!(
+            store.put_installation("x", &own).await,
+            Err(StoreError::Constraint(_))
+        ));
+        assert!(store.get_installation("x").await.unwrap().is_none());
+    }
+
+    #[test]
+    fn installation_defaults_win_over_the_service_field_by_field() {
+        let service = FlightDefaults {
+            priors: PriorSigmas::default(),
+            adjustment: AdjustmentDocument {
+                position_offsets: Some(GroupMode::Strip),
+                snooping: Some(true),
+                ..Default::default()
+            },
+        };
+        let inst = InstallationSettings {
+            adjustment: AdjustmentDocument {
+                position_offsets: Some(GroupMode::Block),
+                ..Default::default()
+            },
+            priors: Some(PriorSettings {
+                sigma_position_m: [0.05, 0.05, 0.1],
+                sigma_attitude: [0.001; 3],
+                angle_unit: AngleUnit::Deg,
+            }),
+            ..Default::default()
+        };
+        let d = inst.flight_defaults(&service);
+        assert_eq!(d.adjustment.position_offsets, Some(GroupMode::Block));
+        assert_eq!(d.adjustment.snooping, Some(true));
+        assert_eq!(d.priors.position_m, [0.05, 0.05, 0.1]);
+        assert!((d.priors.attitude_rad[2] - 0.001f64.to_radians()).abs() < 1e-18);
+        assert_eq!(
+            InstallationSettings::default().flight_defaults(&service),
+            service
+        );
+    }
+}

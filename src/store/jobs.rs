@@ -1,0 +1,372 @@
+//! Jobs: the durable queue's storage. Claim with one atomic `UPDATE … RETURNING`; complete,
+//! fail or retry only a job that is still `running`, so that a job re-queued after a crash is
+//! never completed twice.
+
+use std::time::Duration;
+
+use serde::Serialize;
+use sqlx::Row;
+
+use super::flights::StoredFlight;
+use super::installations::InstallationSettings;
+use super::{Backend, Store, StoreError};
+use crate::flight::AdjustmentDocument;
+
+/// A job's id, as in `/v1/jobs/{job}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(transparent)]
+pub struct JobId(pub i64);
+
+impl std::fmt::Display for JobId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JobState {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+}
+
+impl JobState {
+    fn parse(s: &str) -> Result<Self, StoreError> {
+        Ok(match s {
+            "queued" => Self::Queued,
+            "running" => Self::Running,
+            "succeeded" => Self::Succeeded,
+            "failed" => Self::Failed,
+            other => return Err(StoreError::corrupt("job state", other)),
+        })
+    }
+}
+
+/// A job as the API shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JobView {
+    pub id: JobId,
+    pub state: JobState,
+    pub installation: String,
+    pub flight_id: String,
+    pub attempts: i64,
+    pub error: Option<String>,
+    /// A rerun with its own options (null for the ingest job).
+    pub options_override: Option<serde_json::Value>,
+    pub created_at: String,
+    pub started_at: Option<String>,
+    pub finished_at: Option<String>,
+}
+
+/// A job a worker has claimed, with everything it needs to run.
+#[derive(Debug, Clone)]
+pub struct ClaimedJob {
+    pub id: JobId,
+    /// Claims so far, this one included.
+    pub attempts: i64,
+    pub max_attempts: i64,
+    pub options_override: Option<AdjustmentDocument>,
+    pub flight: StoredFlight,
+    pub installation_settings: InstallationSettings,
+}
+
+/// Jobs per state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct QueueCounts {
+    pub queued: i64,
+    pub running: i64,
+    pub succeeded: i64,
+    pub failed: i64,
+}
+
+const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
+
+impl Store {
+    /// Claims the oldest queued job that is due, or `None`. One statement: two workers can
+    /// never claim the same job.
+    pub async fn claim_job(&self) -> Result<Option<ClaimedJob>, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let claimed = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "update jobs set state = 'running', attempts = attempts + 1, started_at = {NOW}
+             where id = (select id from jobs where state = 'queued' and run_after <= {NOW}
+                         order by id limit 1)
+             returning id, flight, attempts, max_attempts, options_override"
+        )))
+        .fetch_optional(pool)
+        .await?;
+        let Some(row) = claimed else { return Ok(None) };
+        let id = JobId(row.try_get("id")?);
+        let options_override = row
+            .try_get::<Option<String>, _>("options_override")?
+            .map(|s| serde_json::from_str(&s))
+            .transpose()
+            .map_err(|e| StoreError::corrupt("rerun options", e))?;
+        let flight = sqlx::query(
+            "select f.id, f.installation, f.flight_id, f.document, i.settings
+             from flights f join installations i on i.name = f.installation where f.id = ?",
+        )
+        .bind(row.try_get::<i64, _>("flight")?)
+        .fetch_one(pool)
+        .await?;
+        let settings: String = flight.try_get("settings")?;
+        Ok(Some(ClaimedJob {
+            id,
+            attempts: row.try_get("attempts")?,
+            max_attempts: row.try_get("max_attempts")?,
+            options_override,
+            flight: StoredFlight {
+                row_id: flight.try_get("id")?,
+                installation: flight.try_get("installation")?,
+                flight_id: flight.try_get("flight_id")?,
+                document: flight.try_get("document")?,
+            },
+            installation_settings: serde_json::from_str(&settings)
+                .map_err(|e| StoreError::corrupt("installation settings", e))?,
+        }))
+    }
+
+    /// Records a failure of a running job. With `retry_in`, and attempts left, the job goes
+    /// back to the queue due after that delay; otherwise it is `failed` for good. Returns the
+    /// job's new state, `None` where it was no longer running.
+    pub async fn fail_job(
+        &self,
+        id: JobId,
+        error: &str,
+        retry_in: Option<Duration>,
+    ) -> Result<Option<JobState>, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let delay = retry_in.map(|d| format!("+{:.3} seconds", d.as_secs_f64()));
+        let state: Option<String> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+            "update jobs set
+                 state = case when ?2 is not null and attempts < max_attempts
+                              then 'queued' else 'failed' end,
+                 run_after = case when ?2 is not null and attempts < max_attempts
+                                  then strftime('%Y-%m-%dT%H:%M:%fZ', 'now', ?2) else run_after end,
+                 finished_at = case when ?2 is not null and attempts < max_attempts
+                                    then null else {NOW} end,
+                 error = ?3
+             where id = ?1 and state = 'running'
+             returning state"
+        )))
+        .bind(id.0)
+        .bind(delay)
+        .bind(error)
+        .fetch_optional(pool)
+        .await?;
+        state.as_deref().map(JobState::parse).transpose()
+    }
+
+    /// Puts a running job back in the queue (shutdown past the drain timeout).
+    pub async fn release_job(&self, id: JobId) -> Result<bool, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let done = sqlx::query("update jobs set state = 'queued', started_at = null where id = ? and state = 'running'")
+            .bind(id.0)
+            .execute(pool)
+            .await?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    /// At start-up: every job left `running` by a previous process is re-queued, unless it
+    /// has used up its attempts (a job that keeps killing the process must not loop).
+    /// Returns (re-queued, failed).
+    pub async fn requeue_orphans(&self) -> Result<(u64, u64), StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let mut tx = pool.begin_with(super::BEGIN_WRITE).await?;
+        let failed = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "update jobs set state = 'failed', finished_at = {NOW},
+                 error = 'interrupted ' || attempts || ' times while running (process ended)'
+             where state = 'running' and attempts >= max_attempts"
+        )))
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        let requeued = sqlx::query(
+            "update jobs set state = 'queued', started_at = null where state = 'running'",
+        )
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        tx.commit().await?;
+        Ok((requeued, failed))
+    }
+
+    pub async fn get_job(&self, id: JobId) -> Result<Option<JobView>, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let row = sqlx::query(
+            "select j.id, j.state, j.attempts, j.error, j.options_override, j.created_at,
+                    j.started_at, j.finished_at, f.installation, f.flight_id
+             from jobs j join flights f on f.id = j.flight where j.id = ?",
+        )
+        .bind(id.0)
+        .fetch_optional(pool)
+        .await?;
+        let Some(r) = row else { return Ok(None) };
+        let state: String = r.try_get("state")?;
+        Ok(Some(JobView {
+            id: JobId(r.try_get("id")?),
+            state: JobState::parse(&state)?,
+            installation: r.try_get("installation")?,
+            flight_id: r.try_get("flight_id")?,
+            attempts: r.try_get("attempts")?,
+            error: r.try_get("error")?,
+            options_override: r
+                .try_get::<Option<String>, _>("options_override")?
+                .map(|s| serde_json::from_str(&s))
+                .transpose()
+                .map_err(|e| StoreError::corrupt("rerun options", e))?,
+            created_at: r.try_get("created_at")?,
+            started_at: r.try_get("started_at")?,
+            finished_at: r.try_get("finished_at")?,
+        }))
+    }
+
+    pub async fn queue_counts(&self) -> Result<QueueCounts, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let rows = sqlx::query("select state, count(*) as n from jobs group by state")
+            .fetch_all(pool)
+            .await?;
+        let mut counts = QueueCounts::default();
+        for r in rows {
+            let n: i64 = r.try_get("n")?;
+            match JobState::parse(&r.try_get::<String, _>("state")?)? {
+                JobState::Queued => counts.queued = n,
+                JobState::Running => counts.running = n,
+                JobState::Succeeded => counts.succeeded = n,
+                JobState::Failed => counts.failed = n,
+            }
+        }
+        Ok(counts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::IngestOutcome;
+    use crate::store::flights::tests::new_flight;
+    use crate::store::testing::temp_store;
+
+    async fn queue(store: &Store, n: usize, max_attempts: u32) -> Vec<JobId> {
+        let mut jobs = Vec::new();
+        for i in 0..n {
+            let id = format!("f{i}");
+            let flight = new_flight(&id, "2001-01-29", id.as_bytes(), &id);
+            let IngestOutcome::Queued(job) = store
+                .ingest_flight(&flight, 100, max_attempts)
+                .await
+                .unwrap()
+            else {
+                panic!()
+            };
+            jobs.push(job);
+        }
+        jobs
+    }
+
+    #[tokio::test]
+    async fn claims_in_order_and_never_twice_under_concurrency() {
+        let (store, _dir) = temp_store().await;
+        let jobs = queue(&store, 20, 3).await;
+        let mut tasks = tokio::task::JoinSet::new();
+        for _ in 0..6 {
+            let store = store.clone();
+            tasks.spawn(async move {
+                let mut mine = Vec::new();
+                while let Some(job) = store.claim_job().await.unwrap() {
+                    assert_eq!(job.attempts, 1);
+                    assert_eq!(job.flight.installation, "top30");
+                    mine.push(job.id);
+                }
+                mine
+            });
+        }
+        let mut claimed: Vec<JobId> = tasks.join_all().await.into_iter().flatten().collect();
+        claimed.sort();
+        assert_eq!(claimed, jobs);
+        assert_eq!(
+            store.queue_counts().await.unwrap(),
+            QueueCounts {
+                running: 20,
+                ..Default::default()
+            }
+        );
+    }
+
+    #[tokio::test]
+    async fn retryable_failures_requeue_until_attempts_run_out() {
+        let (store, _dir) = temp_store().await;
+        let [job] = queue(&store, 1, 2).await[..] else {
+            panic!()
+        };
+        let claimed = store.claim_job().await.unwrap().unwrap();
+        assert_eq!(claimed.id, job);
+        let retry = Some(Duration::ZERO);
+        assert_eq!(
+            store.fail_job(job, "busy", retry).await.unwrap(),
+            Some(JobState::Queued)
+        );
+        let again = store.claim_job().await.unwrap().unwrap();
+        assert_eq!(again.attempts, 2);
+        assert_eq!(
+            store.fail_job(job, "busy", retry).await.unwrap(),
+            Some(JobState::Failed)
+        );
+        let view = store.get_job(job).await.unwrap().unwrap();
+        assert_eq!(
+            (view.state, view.error.as_deref(), view.attempts),
+            (JobState::Failed, Some("busy"), 2)
+        );
+        assert!(view.finished_at.is_some());
+        // Not running any more: nothing changes.
+        assert_eq!(store.fail_job(job, "late", None).await.unwrap(), None);
+        assert!(store.claim_job().await.unwrap().is_none());
+    }
+
+    #[tokio::test]
+    async fn a_delayed_retry_is_not_claimed_before_it_is_due() {
+        let (store, _dir) = temp_store().await;
+        let [job] = queue(&store, 1, 3).await[..] else {
+            panic!()
+        };
+        store.claim_job().await.unwrap().unwrap();
+        store
+            .fail_job(job, "busy", Some(Duration::from_secs(3600)))
+            .await
+            .unwrap();
+        assert!(store.claim_job().await.unwrap().is_none());
+        assert_eq!(store.queue_counts().await.unwrap().queued, 1);
+    }
+
+    #[tokio::test]
+    async fn fatal_failures_are_not_retried_and_orphans_are_requeued() {
+        let (store, _dir) = temp_store().await;
+        let jobs = queue(&store, 3, 2).await;
+        for _ in 0..3 {
+            store.claim_job().await.unwrap().unwrap();
+        }
+        assert_eq!(
+            store
+                .fail_job(jobs[0], "engine refused", None)
+                .await
+                .unwrap(),
+            Some(JobState::Failed)
+        );
+        // The process "dies" with jobs 1 and 2 running.
+        assert_eq!(store.requeue_orphans().await.unwrap(), (2, 0));
+        assert_eq!(store.claim_job().await.unwrap().unwrap().attempts, 2);
+        store.claim_job().await.unwrap().unwrap();
+        // Dies again: both used their two attempts.
+        assert_eq!(store.requeue_orphans().await.unwrap(), (0, 2));
+        let view = store.get_job(jobs[1]).await.unwrap().unwrap();
+        assert_eq!(view.state, JobState::Failed);
+        assert!(view.error.unwrap().contains("interrupted 2 times"));
+        assert!(
+            store
+                .release_job(jobs[2])
+                .await
+                .is_ok_and(|released| !released)
+        );
+    }
+}
