@@ -19,5 +19,7 @@ pub mod store;
 pub mod queue;
 /// The HTTP API: router, one file per resource, the one ApiError.
 pub mod http;
+/// The buildable service: API and workers side by side.
+pub mod app;
 /// The `dgcal` command line.
 pub mod cli;

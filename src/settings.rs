@@ -27,6 +27,9 @@ pub struct Settings {
     pub database_url: String,
     /// Worker count; 0 means one per available core.
     pub workers: usize,
+    /// Run the worker pool in this process; false serves the API alone (jobs stay queued
+    /// until a process with workers runs on the same database).
+    pub start_workers: bool,
     /// Queued jobs past which ingest answers 503.
     pub queue_bound: u64,
     /// Largest accepted request body (bytes).

@@ -1,11 +1,81 @@
-//! `dgcal serve`.
+//! `dgcal serve`: the HTTP service with its worker pool.
 
+use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-#[derive(Debug, clap::Args)]
-pub struct ServeArgs {}
+use tokio_util::sync::CancellationToken;
 
-pub fn run(_args: ServeArgs) -> ExitCode {
-    eprintln!("dgcal serve: not built yet");
-    ExitCode::FAILURE
+use crate::app::Application;
+use crate::settings::{Overrides, Settings};
+
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// Configuration file over the built-in defaults (config/default.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Listen address, over the configuration.
+    #[arg(long, value_name = "ADDR")]
+    pub listen: Option<SocketAddr>,
+    /// Database URL (`sqlite://PATH`), over the configuration.
+    #[arg(long, value_name = "URL")]
+    pub database: Option<String>,
+}
+
+pub fn run(args: ServeArgs) -> ExitCode {
+    let overrides = Overrides { listen: args.listen, database_url: args.database };
+    let settings = match Settings::load(args.config.as_deref(), &overrides) {
+        Ok(settings) => settings,
+        Err(e) => {
+            crate::telemetry::init("info", false);
+            tracing::error!(error = %e, "refusing to start");
+            return ExitCode::FAILURE;
+        }
+    };
+    crate::telemetry::init(&settings.log_filter, settings.json_logs);
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(runtime) => runtime,
+        Err(e) => {
+            tracing::error!(error = %e, "cannot start the async runtime");
+            return ExitCode::FAILURE;
+        }
+    };
+    let outcome = runtime.block_on(async move {
+        let application = Application::build(settings).await?;
+        let shutdown = CancellationToken::new();
+        tokio::spawn(on_signal(shutdown.clone()));
+        application.run(shutdown).await
+    });
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!(error = format!("{e:#}"), "dgcal serve failed");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Cancels on Ctrl-C or SIGTERM (what `docker stop` sends).
+async fn on_signal(shutdown: CancellationToken) {
+    let interrupt = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(term) => term,
+            Err(e) => {
+                tracing::error!(error = %e, "cannot listen for SIGTERM");
+                let _ = interrupt.await;
+                shutdown.cancel();
+                return;
+            }
+        };
+        tokio::select! {
+            _ = interrupt => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = interrupt.await;
+    tracing::info!("shutting down");
+    shutdown.cancel();
 }

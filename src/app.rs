@@ -1,0 +1,85 @@
+//! The buildable application: binds first (port 0 in tests), then runs the API and the worker
+//! pool side by side until a cancellation token fires.
+
+use std::net::SocketAddr;
+
+use anyhow::Context;
+use tokio::net::TcpListener;
+use tokio_util::sync::CancellationToken;
+
+use crate::http::{AppState, app};
+use crate::queue::{PoolOptions, WorkerPool};
+use crate::settings::Settings;
+use crate::store::Store;
+
+/// A bound, migrated, ready-to-run service.
+#[derive(Debug)]
+pub struct Application {
+    listener: TcpListener,
+    store: Store,
+    pool: WorkerPool,
+    settings: Settings,
+}
+
+impl Application {
+    /// Opens the database (creating and migrating it), re-queues jobs a previous process left
+    /// running, and binds the listener.
+    pub async fn build(settings: Settings) -> anyhow::Result<Self> {
+        settings.check()?;
+        let store = Store::connect(&settings.database_url)
+            .await
+            .with_context(|| format!("opening the database {}", settings.database_url))?;
+        let (requeued, failed) = store.requeue_orphans().await?;
+        if requeued + failed > 0 {
+            tracing::warn!(requeued, failed, "jobs left running by a previous process");
+        }
+        let listener = TcpListener::bind(settings.listen).await.with_context(|| format!("binding {}", settings.listen))?;
+        let pool = WorkerPool::new(
+            store.clone(),
+            settings.defaults.flight_defaults(),
+            PoolOptions {
+                workers: settings.worker_count(),
+                poll_interval: settings.poll_interval(),
+                drain_timeout: settings.drain_timeout(),
+                retry_base: std::time::Duration::from_secs(1),
+            },
+        );
+        Ok(Self { listener, store, pool, settings })
+    }
+
+    /// The bound address (the real port where 0 was asked for).
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.listener.local_addr()
+    }
+
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
+    /// Serves until `shutdown` fires: then stops accepting, finishes open requests, lets
+    /// running jobs finish within the drain timeout and leaves the rest queued.
+    pub async fn run(self, shutdown: CancellationToken) -> anyhow::Result<()> {
+        let addr = self.local_addr()?;
+        if self.settings.auth.tokens.is_empty() {
+            tracing::warn!(%addr, "no auth tokens configured: the API is open to anyone who can reach this address");
+        }
+        let state = AppState::new(self.store.clone(), self.settings.clone(), self.pool.waker());
+        let workers = if self.settings.start_workers {
+            tokio::spawn(self.pool.run(shutdown.clone()))
+        } else {
+            tracing::warn!("start_workers = false: jobs are queued but not run by this process");
+            tokio::spawn(async {})
+        };
+        tracing::info!(%addr, workers = self.settings.worker_count(), "dgcal listening");
+        let served = axum::serve(self.listener, app(state))
+            .with_graceful_shutdown(shutdown.clone().cancelled_owned())
+            .await;
+        // The server may also end on an error: stop the workers in either case.
+        shutdown.cancel();
+        workers.await.context("worker pool task")?;
+        self.store.close().await;
+        served.context("http server")?;
+        tracing::info!("dgcal stopped");
+        Ok(())
+    }
+}

@@ -1,0 +1,252 @@
+//! Flights: ingest, listing, results, reruns (api-v1.md, "Ingest").
+
+use axum::Json;
+use axum::extract::rejection::QueryRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Router, http::header};
+use chrono::NaiveDate;
+use serde::{Deserialize, Serialize};
+
+use super::AppState;
+use super::auth::{Authorized, Ingest, Read};
+use super::body::{JsonBody, decode, ensure_json};
+use super::error::ApiError;
+use crate::flight::{AdjustmentDocument, FlightDefaults, merge_adjustment, parse_document, validate_document};
+use crate::settings::sha256_hex;
+use crate::store::{FlightSummary, IngestOutcome, JobId, NewFlight, ResultSummary};
+use crate::telemetry::spawn_blocking_in_span;
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/installations/{installation}/flights", post(post_flight).get(list_flights))
+        .route("/v1/installations/{installation}/flights/{flight_id}/result", get(get_result))
+        .route("/v1/installations/{installation}/flights/{flight_id}/results", get(result_history))
+        .route("/v1/installations/{installation}/flights/{flight_id}/rerun", post(rerun))
+}
+
+/// The answer to an accepted post or rerun.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Accepted {
+    pub job: i64,
+    pub status_url: String,
+}
+
+fn accepted(status: StatusCode, job: JobId) -> Response {
+    let url = format!("/v1/jobs/{job}");
+    (status, [(header::LOCATION, url.clone())], Json(Accepted { job: job.0, status_url: url })).into_response()
+}
+
+fn queue_full(queued: i64) -> ApiError {
+    metrics::counter!("dgcal_ingest_refused_total", "reason" => "queue_full").increment(1);
+    ApiError::Unavailable(format!("the job queue is full ({queued} queued); retry later"))
+}
+
+/// What ingest checked and derived off the async threads.
+struct Checked {
+    flight_id: String,
+    day: NaiveDate,
+    angle_unit: &'static str,
+    sha256: String,
+}
+
+/// Parses and validates with the installation's defaults, off the runtime (a mission block can
+/// be tens of MB).
+async fn check(body: axum::body::Bytes, installation: String, defaults: FlightDefaults) -> Result<Checked, ApiError> {
+    spawn_blocking_in_span(move || {
+        ensure_json(&body)?;
+        let document = parse_document(&body)?;
+        if document.installation != installation {
+            return Err(ApiError::invalid(
+                "/installation",
+                format!("the document is for {:?}, the path for {installation:?}", document.installation),
+            ));
+        }
+        let flight = validate_document(&document, &defaults)?;
+        Ok(Checked {
+            flight_id: document.flight_id,
+            day: flight.day,
+            angle_unit: document.angle_unit.name(),
+            sha256: sha256_hex(&body),
+        })
+    })
+    .await
+    .map_err(|e| ApiError::Internal(format!("validation task: {e}")))?
+}
+
+async fn installation_defaults(state: &AppState, installation: &str) -> Result<FlightDefaults, ApiError> {
+    let settings = state.store.get_installation(installation).await?.map(|i| i.settings).unwrap_or_default();
+    Ok(settings.flight_defaults(&state.defaults))
+}
+
+/// Stores a flight document and queues its adjustment.
+#[utoipa::path(post, path = "/v1/installations/{installation}/flights", tag = "flights",
+    params(("installation" = String, Path, description = "installation name")),
+    request_body(content = Object, description = "a dgcal.flight/1 document", content_type = "application/json"),
+    responses(
+        (status = 202, description = "stored and queued", body = Accepted),
+        (status = 200, description = "the same document again: its job", body = Accepted),
+        (status = 400, description = "not JSON"), (status = 409, description = "same flight_id, other content"),
+        (status = 413, description = "too large"), (status = 422, description = "invalid, with a JSON pointer"),
+        (status = 503, description = "queue full; Retry-After"),
+    ))]
+pub async fn post_flight(
+    State(state): State<AppState>,
+    Path(installation): Path<String>,
+    _auth: Authorized<Ingest>,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    let defaults = installation_defaults(&state, &installation).await?;
+    let bytes = body.len();
+    let checked = check(body.clone(), installation.clone(), defaults).await?;
+    let flight = NewFlight {
+        installation: &installation,
+        flight_id: &checked.flight_id,
+        day: checked.day,
+        angle_unit: checked.angle_unit,
+        document: &body,
+        sha256: &checked.sha256,
+    };
+    let outcome = state.store.ingest_flight(&flight, state.settings.queue_bound, state.settings.max_attempts).await?;
+    match outcome {
+        IngestOutcome::Queued(job) => {
+            state.wake.notify_one();
+            metrics::counter!("dgcal_flights_ingested_total").increment(1);
+            tracing::info!(job.id = %job, flight_id = %checked.flight_id, bytes, "flight queued");
+            Ok(accepted(StatusCode::ACCEPTED, job))
+        }
+        IngestOutcome::Repeat(job) => Ok(accepted(StatusCode::OK, job)),
+        IngestOutcome::Conflict { existing_sha256 } => Err(ApiError::Conflict(format!(
+            "flight {:?} exists with other content (sha256 {existing_sha256}, this one {})",
+            checked.flight_id, checked.sha256
+        ))),
+        IngestOutcome::QueueFull { queued } => Err(queue_full(queued)),
+        IngestOutcome::UnknownFlight => Err(ApiError::Internal("ingest reported an unknown flight".into())),
+    }
+}
+
+/// Optional body of a rerun.
+#[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RerunRequest {
+    /// Adjustment options winning over the document's (flight-v1.md `adjustment`).
+    #[serde(default)]
+    #[schema(value_type = Option<Object>)]
+    pub adjustment: Option<AdjustmentDocument>,
+}
+
+/// Queues another adjustment of a stored flight; earlier results are kept.
+#[utoipa::path(post, path = "/v1/installations/{installation}/flights/{flight_id}/rerun", tag = "flights",
+    params(("installation" = String, Path), ("flight_id" = String, Path)),
+    request_body(content = RerunRequest, description = "optional", content_type = "application/json"),
+    responses((status = 202, body = Accepted), (status = 404), (status = 422), (status = 503)))]
+pub async fn rerun(
+    State(state): State<AppState>,
+    Path((installation, flight_id)): Path<(String, String)>,
+    _auth: Authorized<Ingest>,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    let request: RerunRequest = if body.iter().all(u8::is_ascii_whitespace) { RerunRequest::default() } else { decode(&body)? };
+    let document = state
+        .store
+        .flight_document(&installation, &flight_id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no flight {flight_id:?} in installation {installation:?}")))?;
+    // Refuse options the document cannot be adjusted with now, not in a failed job later.
+    let defaults = installation_defaults(&state, &installation).await?;
+    let options = request.adjustment.clone();
+    spawn_blocking_in_span(move || -> Result<(), ApiError> {
+        let mut doc = parse_document(&document)?;
+        if let Some(options) = &options {
+            doc.adjustment = Some(merge_adjustment(options, &doc.adjustment.take().unwrap_or_default()));
+        }
+        // The merged document's `/adjustment/…` pointers are the request's own.
+        validate_document(&doc, &defaults).map(|_| ()).map_err(ApiError::from)
+    })
+    .await
+    .map_err(|e| ApiError::Internal(format!("validation task: {e}")))??;
+    let outcome = state
+        .store
+        .enqueue_rerun(&installation, &flight_id, request.adjustment.as_ref(), state.settings.queue_bound, state.settings.max_attempts)
+        .await?;
+    match outcome {
+        IngestOutcome::Queued(job) => {
+            state.wake.notify_one();
+            tracing::info!(job.id = %job, %flight_id, "rerun queued");
+            Ok(accepted(StatusCode::ACCEPTED, job))
+        }
+        IngestOutcome::QueueFull { queued } => Err(queue_full(queued)),
+        IngestOutcome::UnknownFlight => Err(ApiError::NotFound(format!("no flight {flight_id:?}"))),
+        other => Err(ApiError::Internal(format!("rerun: unexpected {other:?}"))),
+    }
+}
+
+/// The latest adjustment result of a flight (api-v1.md, "Adjustment result").
+#[utoipa::path(get, path = "/v1/installations/{installation}/flights/{flight_id}/result", tag = "flights",
+    params(("installation" = String, Path), ("flight_id" = String, Path)),
+    responses((status = 200, description = "the result document", body = Object), (status = 404, description = "no result yet")))]
+pub async fn get_result(
+    State(state): State<AppState>,
+    Path((installation, flight_id)): Path<(String, String)>,
+    _auth: Authorized<Read>,
+) -> Result<Response, ApiError> {
+    let (job, json) = state
+        .store
+        .latest_result(&installation, &flight_id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no result for flight {flight_id:?} of {installation:?} (yet)")))?;
+    let job = job.to_string();
+    Ok(([(header::CONTENT_TYPE, "application/json"), (header::HeaderName::from_static("x-dgcal-job"), job.as_str())], json)
+        .into_response())
+}
+
+/// Every result of a flight, oldest first: how reruns changed it.
+#[utoipa::path(get, path = "/v1/installations/{installation}/flights/{flight_id}/results", tag = "flights",
+    params(("installation" = String, Path), ("flight_id" = String, Path)),
+    responses((status = 200, body = Vec<ResultSummary>)))]
+pub async fn result_history(
+    State(state): State<AppState>,
+    Path((installation, flight_id)): Path<(String, String)>,
+    _auth: Authorized<Read>,
+) -> Result<Json<Vec<ResultSummary>>, ApiError> {
+    Ok(Json(state.store.result_history(&installation, &flight_id).await?))
+}
+
+/// Day range of a listing.
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+pub struct DayRange {
+    /// First day (ISO 8601), inclusive.
+    pub from: Option<String>,
+    /// Last day (ISO 8601), inclusive.
+    pub to: Option<String>,
+}
+
+fn day(value: Option<&str>, name: &str) -> Result<Option<NaiveDate>, ApiError> {
+    value
+        .map(|v| {
+            NaiveDate::parse_from_str(v, "%Y-%m-%d")
+                .map_err(|_| ApiError::Unparseable(format!("query {name}: {v:?} is not an ISO 8601 day (YYYY-MM-DD)")))
+        })
+        .transpose()
+}
+
+/// Flights of an installation by day.
+#[utoipa::path(get, path = "/v1/installations/{installation}/flights", tag = "flights",
+    params(("installation" = String, Path), DayRange),
+    responses((status = 200, body = Vec<FlightSummary>), (status = 404)))]
+pub async fn list_flights(
+    State(state): State<AppState>,
+    Path(installation): Path<String>,
+    _auth: Authorized<Read>,
+    range: Result<Query<DayRange>, QueryRejection>,
+) -> Result<Json<Vec<FlightSummary>>, ApiError> {
+    let Query(range) = range.map_err(|e| ApiError::Unparseable(e.body_text()))?;
+    let (from, to) = (day(range.from.as_deref(), "from")?, day(range.to.as_deref(), "to")?);
+    if state.store.get_installation(&installation).await?.is_none() {
+        return Err(ApiError::NotFound(format!("no installation {installation:?}")));
+    }
+    Ok(Json(state.store.list_flights(&installation, from, to).await?))
+}

@@ -1,0 +1,77 @@
+//! Installations: `PUT`/`GET /v1/installations/{installation}`, `GET /v1/installations`.
+
+use axum::extract::{Path, State};
+use axum::routing::get;
+use axum::{Json, Router};
+
+use super::AppState;
+use super::auth::{Admin, Authorized, Read};
+use super::body::{JsonBody, decode};
+use super::error::ApiError;
+use crate::store::{Installation, InstallationSettings};
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/installations", get(list_installations))
+        .route("/v1/installations/{installation}", get(get_installation).put(put_installation))
+}
+
+/// The rule of flight-v1.md for `installation` and `flight_id`.
+pub fn valid_name(name: &str) -> bool {
+    !name.is_empty() && name.len() <= 128 && name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.+".contains(c))
+}
+
+fn check_settings(settings: &InstallationSettings) -> Result<(), ApiError> {
+    if let Some(priors) = &settings.priors {
+        for (values, pointer) in [(&priors.sigma_position_m, "/priors/sigma_position_m"), (&priors.sigma_attitude, "/priors/sigma_attitude")] {
+            if let Some(i) = values.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+                return Err(ApiError::invalid(format!("{pointer}/{i}"), "every sigma must be a finite number > 0"));
+            }
+        }
+    }
+    if let Some(previous) = &settings.supersedes
+        && !valid_name(previous)
+    {
+        return Err(ApiError::invalid("/supersedes", "not an installation name"));
+    }
+    Ok(())
+}
+
+/// Creates or replaces an installation's settings.
+#[utoipa::path(put, path = "/v1/installations/{installation}", tag = "installations",
+    params(("installation" = String, Path)), request_body = InstallationSettings,
+    responses((status = 200, body = Installation), (status = 422)))]
+pub async fn put_installation(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    _auth: Authorized<Admin>,
+    JsonBody(body): JsonBody,
+) -> Result<Json<Installation>, ApiError> {
+    if !valid_name(&name) {
+        return Err(ApiError::invalid("", "the installation name must be 1–128 characters of A–Z, a–z, 0–9, '-', '_', '.', '+'"));
+    }
+    let settings: InstallationSettings = decode(&body)?;
+    check_settings(&settings)?;
+    let stored = state.store.put_installation(&name, &settings).await.map_err(|e| match e {
+        crate::store::StoreError::Constraint(message) => ApiError::invalid("/supersedes", message),
+        e => e.into(),
+    })?;
+    tracing::info!(installation = %name, "installation configured");
+    Ok(Json(stored))
+}
+
+#[utoipa::path(get, path = "/v1/installations/{installation}", tag = "installations",
+    params(("installation" = String, Path)), responses((status = 200, body = Installation), (status = 404)))]
+pub async fn get_installation(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    _auth: Authorized<Read>,
+) -> Result<Json<Installation>, ApiError> {
+    state.store.get_installation(&name).await?.map(Json).ok_or_else(|| ApiError::NotFound(format!("no installation {name:?}")))
+}
+
+#[utoipa::path(get, path = "/v1/installations", tag = "installations",
+    responses((status = 200, body = Vec<Installation>)))]
+pub async fn list_installations(State(state): State<AppState>, _auth: Authorized<Read>) -> Result<Json<Vec<Installation>>, ApiError> {
+    Ok(Json(state.store.list_installations().await?))
+}

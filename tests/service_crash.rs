@@ -1,0 +1,94 @@
+//! Crash safety with the real binary: post flights, SIGKILL the process while jobs run,
+//! start it again on the same database; every acknowledged flight ends in its final state
+//! exactly once.
+
+mod service_support;
+
+use std::net::TcpListener;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use service_support::{expected_state, flight, into_json, wait_for_job};
+
+const INSTALLATION: &str = "sxb-crash";
+const FLIGHTS: usize = 40;
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn start(db: &str, port: u16) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_dgcal"))
+        .args(["serve", "--listen", &format!("127.0.0.1:{port}"), "--database", db])
+        .env("DGCAL_WORKERS", "1")
+        .env("DGCAL_POLL_INTERVAL_MS", "20")
+        .env("DGCAL_LOG_FILTER", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("the dgcal binary starts")
+}
+
+async fn wait_ready(client: &reqwest::Client, base: &str, child: &mut Child) {
+    for _ in 0..500 {
+        if let Ok(response) = client.get(format!("{base}/readyz")).send().await
+            && response.status() == 200
+        {
+            return;
+        }
+        assert!(child.try_wait().unwrap().is_none(), "dgcal serve exited early");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    panic!("dgcal serve did not become ready");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigkill_while_jobs_run_loses_nothing_and_runs_nothing_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}", dir.path().join("crash.sqlite3").display());
+    let client = reqwest::Client::new();
+
+    let port = free_port();
+    let base = format!("http://127.0.0.1:{port}");
+    let mut child = start(&db, port);
+    wait_ready(&client, &base, &mut child).await;
+    let mut acknowledged = Vec::new();
+    for i in 0..FLIGHTS {
+        let doc = flight(INSTALLATION, &format!("k{i}"), "2016-06-22");
+        let response = client.post(format!("{base}/v1/installations/{INSTALLATION}/flights")).json(&doc).send().await.unwrap();
+        let (status, body) = into_json(response).await;
+        assert_eq!(status, 202, "{body}");
+        acknowledged.push((format!("k{i}"), body["job"].as_i64().unwrap()));
+    }
+    // SIGKILL: no drain, no cleanup; whatever runs stays `running` in the database.
+    child.kill().unwrap();
+    child.wait().unwrap();
+
+    let port = free_port();
+    let base = format!("http://127.0.0.1:{port}");
+    let mut child = start(&db, port);
+    wait_ready(&client, &base, &mut child).await;
+    let expected = expected_state(&flight(INSTALLATION, "any", "2016-06-22"));
+    for (flight_id, job) in &acknowledged {
+        let done = wait_for_job(&client, &base, *job).await;
+        assert_eq!(done["state"], expected, "{done}");
+        let history = client
+            .get(format!("{base}/v1/installations/{INSTALLATION}/flights/{flight_id}/results"))
+            .send()
+            .await
+            .unwrap();
+        let (_, history) = into_json(history).await;
+        let results = history.as_array().unwrap().len();
+        assert_eq!(results, usize::from(expected == "succeeded"), "{flight_id}: {history}");
+    }
+    let (_, flights) = into_json(client.get(format!("{base}/v1/installations/{INSTALLATION}/flights")).send().await.unwrap()).await;
+    let flights = flights.as_array().unwrap();
+    assert_eq!(flights.len(), FLIGHTS, "every acknowledged flight is stored");
+    assert!(flights.iter().all(|f| f["jobs"] == 1), "no flight got a second job");
+
+    // A graceful stop (SIGTERM) ends the process with success.
+    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let exit = tokio::task::spawn_blocking(move || child.wait().unwrap()).await.unwrap();
+    assert!(exit.success(), "{exit:?}");
+}
