@@ -33,7 +33,9 @@ impl Application {
         if requeued + failed > 0 {
             tracing::warn!(requeued, failed, "jobs left running by a previous process");
         }
-        let listener = TcpListener::bind(settings.listen).await.with_context(|| format!("binding {}", settings.listen))?;
+        let listener = TcpListener::bind(settings.listen)
+            .await
+            .with_context(|| format!("binding {}", settings.listen))?;
         let pool = WorkerPool::new(
             store.clone(),
             settings.defaults.flight_defaults(),
@@ -44,7 +46,12 @@ impl Application {
                 retry_base: std::time::Duration::from_secs(1),
             },
         );
-        Ok(Self { listener, store, pool, settings })
+        Ok(Self {
+            listener,
+            store,
+            pool,
+            settings,
+        })
     }
 
     /// The bound address (the real port where 0 was asked for).

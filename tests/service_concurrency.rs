@@ -41,7 +41,11 @@ async fn parallel_posts_are_all_processed_exactly_once() {
     }
     let posted: Vec<(String, i64)> = clients.join_all().await.into_iter().flatten().collect();
     let distinct: HashSet<i64> = posted.iter().map(|(_, job)| *job).collect();
-    assert_eq!(distinct.len(), CLIENTS * FLIGHTS_PER_CLIENT, "a repeat got a new job");
+    assert_eq!(
+        distinct.len(),
+        CLIENTS * FLIGHTS_PER_CLIENT,
+        "a repeat got a new job"
+    );
 
     let expected = expected_state(&flight(INSTALLATION, "any", "2016-06-22"));
     for job in &distinct {
@@ -49,13 +53,20 @@ async fn parallel_posts_are_all_processed_exactly_once() {
         assert_eq!(done["state"], expected, "{done}");
         assert_eq!(done["attempts"], 1, "run once: {done}");
     }
-    let (_, flights) = server.get(&format!("/v1/installations/{INSTALLATION}/flights"), None).await;
+    let (_, flights) = server
+        .get(&format!("/v1/installations/{INSTALLATION}/flights"), None)
+        .await;
     let flights = flights.as_array().unwrap();
     assert_eq!(flights.len(), CLIENTS * FLIGHTS_PER_CLIENT);
     assert!(flights.iter().all(|f| f["jobs"] == 1));
     if expected == "succeeded" {
         for (flight_id, _) in posted.iter().take(FLIGHTS_PER_CLIENT) {
-            let (_, history) = server.get(&format!("/v1/installations/{INSTALLATION}/flights/{flight_id}/results"), None).await;
+            let (_, history) = server
+                .get(
+                    &format!("/v1/installations/{INSTALLATION}/flights/{flight_id}/results"),
+                    None,
+                )
+                .await;
             assert_eq!(history.as_array().unwrap().len(), 1, "one result per job");
         }
     }

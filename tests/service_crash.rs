@@ -14,12 +14,22 @@ const INSTALLATION: &str = "sxb-crash";
 const FLIGHTS: usize = 40;
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 fn start(db: &str, port: u16) -> Child {
     Command::new(env!("CARGO_BIN_EXE_dgcal"))
-        .args(["serve", "--listen", &format!("127.0.0.1:{port}"), "--database", db])
+        .args([
+            "serve",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--database",
+            db,
+        ])
         .env("DGCAL_WORKERS", "1")
         .env("DGCAL_POLL_INTERVAL_MS", "20")
         .env("DGCAL_LOG_FILTER", "warn")
@@ -36,7 +46,10 @@ async fn wait_ready(client: &reqwest::Client, base: &str, child: &mut Child) {
         {
             return;
         }
-        assert!(child.try_wait().unwrap().is_none(), "dgcal serve exited early");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "dgcal serve exited early"
+        );
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     panic!("dgcal serve did not become ready");
@@ -55,7 +68,12 @@ async fn sigkill_while_jobs_run_loses_nothing_and_runs_nothing_twice() {
     let mut acknowledged = Vec::new();
     for i in 0..FLIGHTS {
         let doc = flight(INSTALLATION, &format!("k{i}"), "2016-06-22");
-        let response = client.post(format!("{base}/v1/installations/{INSTALLATION}/flights")).json(&doc).send().await.unwrap();
+        let response = client
+            .post(format!("{base}/v1/installations/{INSTALLATION}/flights"))
+            .json(&doc)
+            .send()
+            .await
+            .unwrap();
         let (status, body) = into_json(response).await;
         assert_eq!(status, 202, "{body}");
         acknowledged.push((format!("k{i}"), body["job"].as_i64().unwrap()));
@@ -73,22 +91,47 @@ async fn sigkill_while_jobs_run_loses_nothing_and_runs_nothing_twice() {
         let done = wait_for_job(&client, &base, *job).await;
         assert_eq!(done["state"], expected, "{done}");
         let history = client
-            .get(format!("{base}/v1/installations/{INSTALLATION}/flights/{flight_id}/results"))
+            .get(format!(
+                "{base}/v1/installations/{INSTALLATION}/flights/{flight_id}/results"
+            ))
             .send()
             .await
             .unwrap();
         let (_, history) = into_json(history).await;
         let results = history.as_array().unwrap().len();
-        assert_eq!(results, usize::from(expected == "succeeded"), "{flight_id}: {history}");
+        assert_eq!(
+            results,
+            usize::from(expected == "succeeded"),
+            "{flight_id}: {history}"
+        );
     }
-    let (_, flights) = into_json(client.get(format!("{base}/v1/installations/{INSTALLATION}/flights")).send().await.unwrap()).await;
+    let (_, flights) = into_json(
+        client
+            .get(format!("{base}/v1/installations/{INSTALLATION}/flights"))
+            .send()
+            .await
+            .unwrap(),
+    )
+    .await;
     let flights = flights.as_array().unwrap();
-    assert_eq!(flights.len(), FLIGHTS, "every acknowledged flight is stored");
-    assert!(flights.iter().all(|f| f["jobs"] == 1), "no flight got a second job");
+    assert_eq!(
+        flights.len(),
+        FLIGHTS,
+        "every acknowledged flight is stored"
+    );
+    assert!(
+        flights.iter().all(|f| f["jobs"] == 1),
+        "no flight got a second job"
+    );
 
     // A graceful stop (SIGTERM) ends the process with success.
-    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
     assert!(status.success());
-    let exit = tokio::task::spawn_blocking(move || child.wait().unwrap()).await.unwrap();
+    let exit = tokio::task::spawn_blocking(move || child.wait().unwrap())
+        .await
+        .unwrap();
     assert!(exit.success(), "{exit:?}");
 }

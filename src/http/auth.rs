@@ -26,7 +26,9 @@ pub struct Authenticator {
 
 impl std::fmt::Debug for Authenticator {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Authenticator").field("tokens", &self.tokens.len()).finish_non_exhaustive()
+        f.debug_struct("Authenticator")
+            .field("tokens", &self.tokens.len())
+            .finish_non_exhaustive()
     }
 }
 
@@ -48,10 +50,17 @@ impl Authenticator {
             .filter_map(|t| {
                 let mut digest = [0u8; 32];
                 hex::decode_to_slice(&t.sha256, &mut digest).ok()?;
-                Some(Token { name: t.name.clone(), digest, scopes: t.scopes.clone() })
+                Some(Token {
+                    name: t.name.clone(),
+                    digest,
+                    scopes: t.scopes.clone(),
+                })
             })
             .collect();
-        Self { tokens, anonymous_read: settings.anonymous_read }
+        Self {
+            tokens,
+            anonymous_read: settings.anonymous_read,
+        }
     }
 
     /// No token configured: everything is open.
@@ -61,7 +70,11 @@ impl Authenticator {
 
     /// Decides whether `authorization` (the header's value, if any) grants `scope`.
     /// `admin` implies every scope.
-    pub fn authorize(&self, authorization: Option<&str>, scope: Scope) -> Result<Principal, ApiError> {
+    pub fn authorize(
+        &self,
+        authorization: Option<&str>,
+        scope: Scope,
+    ) -> Result<Principal, ApiError> {
         if self.is_open() {
             return Ok(Principal::Open);
         }
@@ -134,8 +147,14 @@ pub struct Authorized<S>(pub Principal, std::marker::PhantomData<S>);
 impl<S: RequiredScope + Send> FromRequestParts<AppState> for Authorized<S> {
     type Rejection = ApiError;
 
-    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
-        let header = parts.headers.get(AUTHORIZATION).and_then(|v| v.to_str().ok());
+    async fn from_request_parts(
+        parts: &mut Parts,
+        state: &AppState,
+    ) -> Result<Self, Self::Rejection> {
+        let header = parts
+            .headers
+            .get(AUTHORIZATION)
+            .and_then(|v| v.to_str().ok());
         let principal = state.auth.authorize(header, S::SCOPE)?;
         if let Principal::Token(name) = &principal {
             tracing::Span::current().record("principal", name.as_str());
@@ -152,8 +171,16 @@ mod tests {
     fn auth(anonymous_read: bool) -> Authenticator {
         Authenticator::new(&AuthSettings {
             tokens: vec![
-                TokenSettings { name: "pipeline".into(), sha256: sha256_hex(b"ingest-token"), scopes: vec![Scope::Ingest] },
-                TokenSettings { name: "ops".into(), sha256: sha256_hex(b"admin-token"), scopes: vec![Scope::Admin] },
+                TokenSettings {
+                    name: "pipeline".into(),
+                    sha256: sha256_hex(b"ingest-token"),
+                    scopes: vec![Scope::Ingest],
+                },
+                TokenSettings {
+                    name: "ops".into(),
+                    sha256: sha256_hex(b"admin-token"),
+                    scopes: vec![Scope::Admin],
+                },
             ],
             anonymous_read,
             allow_open: false,
@@ -163,21 +190,46 @@ mod tests {
     #[test]
     fn scopes_are_enforced_and_admin_implies_all() {
         let a = auth(false);
-        assert_eq!(a.authorize(Some("Bearer ingest-token"), Scope::Ingest).unwrap(), Principal::Token("pipeline".into()));
-        assert!(matches!(a.authorize(Some("Bearer ingest-token"), Scope::Read), Err(ApiError::Forbidden("read"))));
-        assert!(matches!(a.authorize(Some("Bearer wrong"), Scope::Ingest), Err(ApiError::Unauthorized)));
-        assert!(matches!(a.authorize(Some("ingest-token"), Scope::Ingest), Err(ApiError::Unauthorized)));
-        assert!(matches!(a.authorize(None, Scope::Read), Err(ApiError::Unauthorized)));
+        assert_eq!(
+            a.authorize(Some("Bearer ingest-token"), Scope::Ingest)
+                .unwrap(),
+            Principal::Token("pipeline".into())
+        );
+        assert!(matches!(
+            a.authorize(Some("Bearer ingest-token"), Scope::Read),
+            Err(ApiError::Forbidden("read"))
+        ));
+        assert!(matches!(
+            a.authorize(Some("Bearer wrong"), Scope::Ingest),
+            Err(ApiError::Unauthorized)
+        ));
+        assert!(matches!(
+            a.authorize(Some("ingest-token"), Scope::Ingest),
+            Err(ApiError::Unauthorized)
+        ));
+        assert!(matches!(
+            a.authorize(None, Scope::Read),
+            Err(ApiError::Unauthorized)
+        ));
         for scope in [Scope::Ingest, Scope::Read, Scope::Admin] {
-            assert_eq!(a.authorize(Some("Bearer admin-token"), scope).unwrap(), Principal::Token("ops".into()));
+            assert_eq!(
+                a.authorize(Some("Bearer admin-token"), scope).unwrap(),
+                Principal::Token("ops".into())
+            );
         }
     }
 
     #[test]
     fn anonymous_read_opens_reads_only() {
         let a = auth(true);
-        assert_eq!(a.authorize(None, Scope::Read).unwrap(), Principal::Anonymous);
-        assert!(matches!(a.authorize(None, Scope::Ingest), Err(ApiError::Unauthorized)));
+        assert_eq!(
+            a.authorize(None, Scope::Read).unwrap(),
+            Principal::Anonymous
+        );
+        assert!(matches!(
+            a.authorize(None, Scope::Ingest),
+            Err(ApiError::Unauthorized)
+        ));
     }
 
     #[test]

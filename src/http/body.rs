@@ -20,7 +20,14 @@ impl FromRequest<AppState> for JsonBody {
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
         if let Some(kind) = req.headers().get(CONTENT_TYPE) {
-            let kind = kind.to_str().unwrap_or("").split(';').next().unwrap_or("").trim().to_ascii_lowercase();
+            let kind = kind
+                .to_str()
+                .unwrap_or("")
+                .split(';')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_ascii_lowercase();
             if kind != "application/json" && !kind.ends_with("+json") {
                 return Err(ApiError::UnsupportedMediaType);
             }
@@ -47,7 +54,8 @@ pub fn ensure_json(bytes: &[u8]) -> Result<(), ApiError> {
 pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     ensure_json(bytes)?;
     let de = &mut serde_json::Deserializer::from_slice(bytes);
-    serde_path_to_error::deserialize(de).map_err(|e| ApiError::invalid(pointer(e.path()), e.inner().to_string()))
+    serde_path_to_error::deserialize(de)
+        .map_err(|e| ApiError::invalid(pointer(e.path()), e.inner().to_string()))
 }
 
 /// RFC 6901 pointer of a serde path.
@@ -86,7 +94,10 @@ mod tests {
 
     #[test]
     fn decode_names_the_field_and_separates_syntax_from_shape() {
-        assert!(matches!(decode::<Body>(b"{\"a\": ["), Err(ApiError::Unparseable(_))));
+        assert!(matches!(
+            decode::<Body>(b"{\"a\": ["),
+            Err(ApiError::Unparseable(_))
+        ));
         match decode::<Body>(br#"{"a": [{"x": 1}, {"x": "one"}]}"#) {
             Err(ApiError::Invalid { pointer, .. }) => assert_eq!(pointer, "/a/1/x"),
             other => panic!("{other:?}"),

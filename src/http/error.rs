@@ -95,7 +95,10 @@ impl ApiError {
     }
 
     pub fn invalid(pointer: impl Into<String>, message: impl Into<String>) -> Self {
-        Self::Invalid { pointer: pointer.into(), message: message.into() }
+        Self::Invalid {
+            pointer: pointer.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -108,7 +111,10 @@ impl From<FlightError> for ApiError {
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {
-            StoreError::Constraint(message) => Self::Invalid { pointer: String::new(), message },
+            StoreError::Constraint(message) => Self::Invalid {
+                pointer: String::new(),
+                message,
+            },
             e if e.is_retryable() => Self::Unavailable(format!("the database is busy: {e}")),
             e => Self::Internal(e.to_string()),
         }
@@ -140,7 +146,10 @@ impl IntoResponse for ApiError {
         let body = serde_json::to_vec(&problem).unwrap_or_default();
         let mut response = (status, body).into_response();
         let headers = response.headers_mut();
-        headers.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
+        headers.insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/problem+json"),
+        );
         if status == StatusCode::SERVICE_UNAVAILABLE {
             headers.insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECONDS));
         }

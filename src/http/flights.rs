@@ -14,17 +14,31 @@ use super::AppState;
 use super::auth::{Authorized, Ingest, Read};
 use super::body::{JsonBody, decode, ensure_json};
 use super::error::ApiError;
-use crate::flight::{AdjustmentDocument, FlightDefaults, merge_adjustment, parse_document, validate_document};
+use crate::flight::{
+    AdjustmentDocument, FlightDefaults, merge_adjustment, parse_document, validate_document,
+};
 use crate::settings::sha256_hex;
 use crate::store::{FlightSummary, IngestOutcome, JobId, NewFlight, ResultSummary};
 use crate::telemetry::spawn_blocking_in_span;
 
 pub fn router() -> Router<AppState> {
     Router::new()
-        .route("/v1/installations/{installation}/flights", post(post_flight).get(list_flights))
-        .route("/v1/installations/{installation}/flights/{flight_id}/result", get(get_result))
-        .route("/v1/installations/{installation}/flights/{flight_id}/results", get(result_history))
-        .route("/v1/installations/{installation}/flights/{flight_id}/rerun", post(rerun))
+        .route(
+            "/v1/installations/{installation}/flights",
+            post(post_flight).get(list_flights),
+        )
+        .route(
+            "/v1/installations/{installation}/flights/{flight_id}/result",
+            get(get_result),
+        )
+        .route(
+            "/v1/installations/{installation}/flights/{flight_id}/results",
+            get(result_history),
+        )
+        .route(
+            "/v1/installations/{installation}/flights/{flight_id}/rerun",
+            post(rerun),
+        )
 }
 
 /// The answer to an accepted post or rerun.
@@ -36,12 +50,22 @@ pub struct Accepted {
 
 fn accepted(status: StatusCode, job: JobId) -> Response {
     let url = format!("/v1/jobs/{job}");
-    (status, [(header::LOCATION, url.clone())], Json(Accepted { job: job.0, status_url: url })).into_response()
+    (
+        status,
+        [(header::LOCATION, url.clone())],
+        Json(Accepted {
+            job: job.0,
+            status_url: url,
+        }),
+    )
+        .into_response()
 }
 
 fn queue_full(queued: i64) -> ApiError {
     metrics::counter!("dgcal_ingest_refused_total", "reason" => "queue_full").increment(1);
-    ApiError::Unavailable(format!("the job queue is full ({queued} queued); retry later"))
+    ApiError::Unavailable(format!(
+        "the job queue is full ({queued} queued); retry later"
+    ))
 }
 
 /// What ingest checked and derived off the async threads.
@@ -54,14 +78,21 @@ struct Checked {
 
 /// Parses and validates with the installation's defaults, off the runtime (a mission block can
 /// be tens of MB).
-async fn check(body: axum::body::Bytes, installation: String, defaults: FlightDefaults) -> Result<Checked, ApiError> {
+async fn check(
+    body: axum::body::Bytes,
+    installation: String,
+    defaults: FlightDefaults,
+) -> Result<Checked, ApiError> {
     spawn_blocking_in_span(move || {
         ensure_json(&body)?;
         let document = parse_document(&body)?;
         if document.installation != installation {
             return Err(ApiError::invalid(
                 "/installation",
-                format!("the document is for {:?}, the path for {installation:?}", document.installation),
+                format!(
+                    "the document is for {:?}, the path for {installation:?}",
+                    document.installation
+                ),
             ));
         }
         let flight = validate_document(&document, &defaults)?;
@@ -76,8 +107,16 @@ async fn check(body: axum::body::Bytes, installation: String, defaults: FlightDe
     .map_err(|e| ApiError::Internal(format!("validation task: {e}")))?
 }
 
-async fn installation_defaults(state: &AppState, installation: &str) -> Result<FlightDefaults, ApiError> {
-    let settings = state.store.get_installation(installation).await?.map(|i| i.settings).unwrap_or_default();
+async fn installation_defaults(
+    state: &AppState,
+    installation: &str,
+) -> Result<FlightDefaults, ApiError> {
+    let settings = state
+        .store
+        .get_installation(installation)
+        .await?
+        .map(|i| i.settings)
+        .unwrap_or_default();
     Ok(settings.flight_defaults(&state.defaults))
 }
 
@@ -109,7 +148,14 @@ pub async fn post_flight(
         document: &body,
         sha256: &checked.sha256,
     };
-    let outcome = state.store.ingest_flight(&flight, state.settings.queue_bound, state.settings.max_attempts).await?;
+    let outcome = state
+        .store
+        .ingest_flight(
+            &flight,
+            state.settings.queue_bound,
+            state.settings.max_attempts,
+        )
+        .await?;
     match outcome {
         IngestOutcome::Queued(job) => {
             state.wake.notify_one();
@@ -123,7 +169,9 @@ pub async fn post_flight(
             checked.flight_id, checked.sha256
         ))),
         IngestOutcome::QueueFull { queued } => Err(queue_full(queued)),
-        IngestOutcome::UnknownFlight => Err(ApiError::Internal("ingest reported an unknown flight".into())),
+        IngestOutcome::UnknownFlight => Err(ApiError::Internal(
+            "ingest reported an unknown flight".into(),
+        )),
     }
 }
 
@@ -148,28 +196,47 @@ pub async fn rerun(
     _auth: Authorized<Ingest>,
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
-    let request: RerunRequest = if body.iter().all(u8::is_ascii_whitespace) { RerunRequest::default() } else { decode(&body)? };
+    let request: RerunRequest = if body.iter().all(u8::is_ascii_whitespace) {
+        RerunRequest::default()
+    } else {
+        decode(&body)?
+    };
     let document = state
         .store
         .flight_document(&installation, &flight_id)
         .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no flight {flight_id:?} in installation {installation:?}")))?;
+        .ok_or_else(|| {
+            ApiError::NotFound(format!(
+                "no flight {flight_id:?} in installation {installation:?}"
+            ))
+        })?;
     // Refuse options the document cannot be adjusted with now, not in a failed job later.
     let defaults = installation_defaults(&state, &installation).await?;
     let options = request.adjustment.clone();
     spawn_blocking_in_span(move || -> Result<(), ApiError> {
         let mut doc = parse_document(&document)?;
         if let Some(options) = &options {
-            doc.adjustment = Some(merge_adjustment(options, &doc.adjustment.take().unwrap_or_default()));
+            doc.adjustment = Some(merge_adjustment(
+                options,
+                &doc.adjustment.take().unwrap_or_default(),
+            ));
         }
         // The merged document's `/adjustment/…` pointers are the request's own.
-        validate_document(&doc, &defaults).map(|_| ()).map_err(ApiError::from)
+        validate_document(&doc, &defaults)
+            .map(|_| ())
+            .map_err(ApiError::from)
     })
     .await
     .map_err(|e| ApiError::Internal(format!("validation task: {e}")))??;
     let outcome = state
         .store
-        .enqueue_rerun(&installation, &flight_id, request.adjustment.as_ref(), state.settings.queue_bound, state.settings.max_attempts)
+        .enqueue_rerun(
+            &installation,
+            &flight_id,
+            request.adjustment.as_ref(),
+            state.settings.queue_bound,
+            state.settings.max_attempts,
+        )
         .await?;
     match outcome {
         IngestOutcome::Queued(job) => {
@@ -196,9 +263,19 @@ pub async fn get_result(
         .store
         .latest_result(&installation, &flight_id)
         .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no result for flight {flight_id:?} of {installation:?} (yet)")))?;
+        .ok_or_else(|| {
+            ApiError::NotFound(format!(
+                "no result for flight {flight_id:?} of {installation:?} (yet)"
+            ))
+        })?;
     let job = job.to_string();
-    Ok(([(header::CONTENT_TYPE, "application/json"), (header::HeaderName::from_static("x-dgcal-job"), job.as_str())], json)
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/json"),
+            (header::HeaderName::from_static("x-dgcal-job"), job.as_str()),
+        ],
+        json,
+    )
         .into_response())
 }
 
@@ -211,7 +288,12 @@ pub async fn result_history(
     Path((installation, flight_id)): Path<(String, String)>,
     _auth: Authorized<Read>,
 ) -> Result<Json<Vec<ResultSummary>>, ApiError> {
-    Ok(Json(state.store.result_history(&installation, &flight_id).await?))
+    Ok(Json(
+        state
+            .store
+            .result_history(&installation, &flight_id)
+            .await?,
+    ))
 }
 
 /// Day range of a listing.
@@ -227,8 +309,11 @@ pub struct DayRange {
 fn day(value: Option<&str>, name: &str) -> Result<Option<NaiveDate>, ApiError> {
     value
         .map(|v| {
-            NaiveDate::parse_from_str(v, "%Y-%m-%d")
-                .map_err(|_| ApiError::Unparseable(format!("query {name}: {v:?} is not an ISO 8601 day (YYYY-MM-DD)")))
+            NaiveDate::parse_from_str(v, "%Y-%m-%d").map_err(|_| {
+                ApiError::Unparseable(format!(
+                    "query {name}: {v:?} is not an ISO 8601 day (YYYY-MM-DD)"
+                ))
+            })
         })
         .transpose()
 }
@@ -244,9 +329,16 @@ pub async fn list_flights(
     range: Result<Query<DayRange>, QueryRejection>,
 ) -> Result<Json<Vec<FlightSummary>>, ApiError> {
     let Query(range) = range.map_err(|e| ApiError::Unparseable(e.body_text()))?;
-    let (from, to) = (day(range.from.as_deref(), "from")?, day(range.to.as_deref(), "to")?);
+    let (from, to) = (
+        day(range.from.as_deref(), "from")?,
+        day(range.to.as_deref(), "to")?,
+    );
     if state.store.get_installation(&installation).await?.is_none() {
-        return Err(ApiError::NotFound(format!("no installation {installation:?}")));
+        return Err(ApiError::NotFound(format!(
+            "no installation {installation:?}"
+        )));
     }
-    Ok(Json(state.store.list_flights(&installation, from, to).await?))
+    Ok(Json(
+        state.store.list_flights(&installation, from, to).await?,
+    ))
 }

@@ -13,19 +13,32 @@ use crate::store::{Installation, InstallationSettings};
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/v1/installations", get(list_installations))
-        .route("/v1/installations/{installation}", get(get_installation).put(put_installation))
+        .route(
+            "/v1/installations/{installation}",
+            get(get_installation).put(put_installation),
+        )
 }
 
 /// The rule of flight-v1.md for `installation` and `flight_id`.
 pub fn valid_name(name: &str) -> bool {
-    !name.is_empty() && name.len() <= 128 && name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.+".contains(c))
+    !name.is_empty()
+        && name.len() <= 128
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.+".contains(c))
 }
 
 fn check_settings(settings: &InstallationSettings) -> Result<(), ApiError> {
     if let Some(priors) = &settings.priors {
-        for (values, pointer) in [(&priors.sigma_position_m, "/priors/sigma_position_m"), (&priors.sigma_attitude, "/priors/sigma_attitude")] {
+        for (values, pointer) in [
+            (&priors.sigma_position_m, "/priors/sigma_position_m"),
+            (&priors.sigma_attitude, "/priors/sigma_attitude"),
+        ] {
             if let Some(i) = values.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
-                return Err(ApiError::invalid(format!("{pointer}/{i}"), "every sigma must be a finite number > 0"));
+                return Err(ApiError::invalid(
+                    format!("{pointer}/{i}"),
+                    "every sigma must be a finite number > 0",
+                ));
             }
         }
     }
@@ -48,14 +61,23 @@ pub async fn put_installation(
     JsonBody(body): JsonBody,
 ) -> Result<Json<Installation>, ApiError> {
     if !valid_name(&name) {
-        return Err(ApiError::invalid("", "the installation name must be 1–128 characters of A–Z, a–z, 0–9, '-', '_', '.', '+'"));
+        return Err(ApiError::invalid(
+            "",
+            "the installation name must be 1–128 characters of A–Z, a–z, 0–9, '-', '_', '.', '+'",
+        ));
     }
     let settings: InstallationSettings = decode(&body)?;
     check_settings(&settings)?;
-    let stored = state.store.put_installation(&name, &settings).await.map_err(|e| match e {
-        crate::store::StoreError::Constraint(message) => ApiError::invalid("/supersedes", message),
-        e => e.into(),
-    })?;
+    let stored = state
+        .store
+        .put_installation(&name, &settings)
+        .await
+        .map_err(|e| match e {
+            crate::store::StoreError::Constraint(message) => {
+                ApiError::invalid("/supersedes", message)
+            }
+            e => e.into(),
+        })?;
     tracing::info!(installation = %name, "installation configured");
     Ok(Json(stored))
 }
@@ -67,11 +89,19 @@ pub async fn get_installation(
     Path(name): Path<String>,
     _auth: Authorized<Read>,
 ) -> Result<Json<Installation>, ApiError> {
-    state.store.get_installation(&name).await?.map(Json).ok_or_else(|| ApiError::NotFound(format!("no installation {name:?}")))
+    state
+        .store
+        .get_installation(&name)
+        .await?
+        .map(Json)
+        .ok_or_else(|| ApiError::NotFound(format!("no installation {name:?}")))
 }
 
 #[utoipa::path(get, path = "/v1/installations", tag = "installations",
     responses((status = 200, body = Vec<Installation>)))]
-pub async fn list_installations(State(state): State<AppState>, _auth: Authorized<Read>) -> Result<Json<Vec<Installation>>, ApiError> {
+pub async fn list_installations(
+    State(state): State<AppState>,
+    _auth: Authorized<Read>,
+) -> Result<Json<Vec<Installation>>, ApiError> {
     Ok(Json(state.store.list_installations().await?))
 }

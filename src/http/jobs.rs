@@ -47,8 +47,12 @@ pub async fn get_job(
     let not_found = || ApiError::NotFound(format!("no job {job:?}"));
     let id = job.parse::<i64>().map(JobId).map_err(|_| not_found())?;
     let view = state.store.get_job(id).await?.ok_or_else(not_found)?;
-    let result_url = (view.state == JobState::Succeeded)
-        .then(|| format!("/v1/installations/{}/flights/{}/result", view.installation, view.flight_id));
+    let result_url = (view.state == JobState::Succeeded).then(|| {
+        format!(
+            "/v1/installations/{}/flights/{}/result",
+            view.installation, view.flight_id
+        )
+    });
     Ok(Json(JobStatus {
         id: view.id.0,
         state: view.state,

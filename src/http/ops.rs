@@ -29,12 +29,19 @@ pub fn metrics_handle() -> PrometheusHandle {
     static HANDLE: OnceLock<PrometheusHandle> = OnceLock::new();
     HANDLE
         .get_or_init(|| {
-            let seconds = [0.001, 0.005, 0.01, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 300.0];
+            let seconds = [
+                0.001, 0.005, 0.01, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 300.0,
+            ];
             let recorder = PrometheusBuilder::new()
-                .set_buckets_for_metric(metrics_exporter_prometheus::Matcher::Suffix("_seconds".into()), &seconds)
+                .set_buckets_for_metric(
+                    metrics_exporter_prometheus::Matcher::Suffix("_seconds".into()),
+                    &seconds,
+                )
                 .and_then(|b| {
                     b.set_buckets_for_metric(
-                        metrics_exporter_prometheus::Matcher::Full("dgcal_adjustment_iterations".into()),
+                        metrics_exporter_prometheus::Matcher::Full(
+                            "dgcal_adjustment_iterations".into(),
+                        ),
                         &[1.0, 2.0, 3.0, 5.0, 8.0, 13.0, 20.0, 50.0, 100.0],
                     )
                 })
@@ -57,20 +64,36 @@ pub async fn healthz() -> Json<serde_json::Value> {
 /// Readiness: the database answers and every migration is applied.
 #[utoipa::path(get, path = "/readyz", tag = "operations", responses((status = 200), (status = 503)))]
 pub async fn readyz(State(state): State<AppState>) -> Result<Json<serde_json::Value>, ApiError> {
-    state.store.ready().await.map_err(|e| ApiError::Unavailable(format!("not ready: {e}")))?;
+    state
+        .store
+        .ready()
+        .await
+        .map_err(|e| ApiError::Unavailable(format!("not ready: {e}")))?;
     Ok(Json(json!({"status": "ready"})))
 }
 
 /// Prometheus text: requests by route and status, queue depth, job durations, adjustment
 /// iterations, failures.
 #[utoipa::path(get, path = "/metrics", tag = "operations", responses((status = 200, content_type = "text/plain")))]
-pub async fn metrics_text(State(state): State<AppState>, _auth: Authorized<Read>) -> Result<Response, ApiError> {
+pub async fn metrics_text(
+    State(state): State<AppState>,
+    _auth: Authorized<Read>,
+) -> Result<Response, ApiError> {
     let counts = state.store.queue_counts().await?;
-    for (label, n) in [("queued", counts.queued), ("running", counts.running), ("succeeded", counts.succeeded), ("failed", counts.failed)] {
+    for (label, n) in [
+        ("queued", counts.queued),
+        ("running", counts.running),
+        ("succeeded", counts.succeeded),
+        ("failed", counts.failed),
+    ] {
         metrics::gauge!("dgcal_jobs", "state" => label).set(n as f64);
     }
     state.metrics.run_upkeep();
-    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], state.metrics.render()).into_response())
+    Ok((
+        [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
+        state.metrics.render(),
+    )
+        .into_response())
 }
 
 /// The OpenAPI description, generated from the handlers.

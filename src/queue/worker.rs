@@ -395,9 +395,16 @@ mod tests {
         let view = store.get_job(job).await.unwrap().unwrap();
         match view.state {
             JobState::Succeeded => {
-                let result: serde_json::Value =
+                // The service stores exactly what the engine computes from the document.
+                let direct = crate::flight::parse_flight(&document, &FlightDefaults::default())
+                    .map(|f| crate::adjust::adjust(&f).unwrap())
+                    .unwrap();
+                let stored: AdjustmentResult =
                     serde_json::from_str(&store.job_result(job).await.unwrap().unwrap()).unwrap();
-                assert!(result["boresight"]["kappa"]["sigma"].as_f64().unwrap() > 0.0);
+                assert_eq!(stored.sigma0, direct.sigma0);
+                assert_eq!(stored.redundancy, direct.redundancy);
+                assert_eq!(stored.exposures.len(), direct.exposures.len());
+                assert!(stored.sigma0 > 0.0);
             }
             // Until the engine lands: refused by the engine, not by validation.
             _ => assert!(

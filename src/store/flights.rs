@@ -212,13 +212,19 @@ impl Store {
     }
 
     /// The document of a stored flight, byte for byte.
-    pub async fn flight_document(&self, installation: &str, flight_id: &str) -> Result<Option<Vec<u8>>, StoreError> {
+    pub async fn flight_document(
+        &self,
+        installation: &str,
+        flight_id: &str,
+    ) -> Result<Option<Vec<u8>>, StoreError> {
         let Backend::Sqlite(pool) = &self.backend;
-        Ok(sqlx::query_scalar("select document from flights where installation = ? and flight_id = ?")
-            .bind(installation)
-            .bind(flight_id)
-            .fetch_optional(pool)
-            .await?)
+        Ok(sqlx::query_scalar(
+            "select document from flights where installation = ? and flight_id = ?",
+        )
+        .bind(installation)
+        .bind(flight_id)
+        .fetch_optional(pool)
+        .await?)
     }
 
     /// Total flights stored (all installations).
@@ -277,8 +283,21 @@ pub(crate) mod tests {
             }
         );
         assert_eq!(store.count_flights().await.unwrap(), 1);
-        assert_eq!(store.flight_document("top30", "f1").await.unwrap().as_deref(), Some(&b"{}"[..]));
-        assert!(store.flight_document("top30", "f2").await.unwrap().is_none());
+        assert_eq!(
+            store
+                .flight_document("top30", "f1")
+                .await
+                .unwrap()
+                .as_deref(),
+            Some(&b"{}"[..])
+        );
+        assert!(
+            store
+                .flight_document("top30", "f2")
+                .await
+                .unwrap()
+                .is_none()
+        );
         assert_eq!(store.queue_counts().await.unwrap().queued, 1);
         // Created on first use.
         assert_eq!(

@@ -12,11 +12,14 @@ use tokio_util::sync::CancellationToken;
 
 /// Set to true once the engine adjusts the shared SXB flight: the tests then insist on
 /// `succeeded` instead of deriving the expectation from the engine.
-pub const REQUIRE_ENGINE_SUCCESS: bool = false;
+pub const REQUIRE_ENGINE_SUCCESS: bool = true;
 
 /// The real aerial block of `../shared/external/sxb/` (a valid `dgcal.flight/1` document).
 pub fn sxb_document() -> Value {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/external/sxb/sxb-w-op0.flight.json");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/external/sxb/sxb-w-op0.flight.json"
+    );
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
     serde_json::from_str(&text).unwrap()
 }
@@ -37,8 +40,15 @@ pub fn expected_state(doc: &Value) -> &'static str {
     let outcome = dgcal::flight::parse_flight(&bytes, &settings.defaults.flight_defaults())
         .map_err(|e| e.to_string())
         .and_then(|f| dgcal::adjust::adjust(&f).map_err(|e| e.to_string()));
-    assert!(!REQUIRE_ENGINE_SUCCESS || outcome.is_ok(), "the engine refuses the SXB flight: {outcome:?}");
-    if outcome.is_ok() { "succeeded" } else { "failed" }
+    assert!(
+        !REQUIRE_ENGINE_SUCCESS || outcome.is_ok(),
+        "the engine refuses the SXB flight: {outcome:?}"
+    );
+    if outcome.is_ok() {
+        "succeeded"
+    } else {
+        "failed"
+    }
 }
 
 /// A running in-process server.
@@ -78,7 +88,14 @@ impl TestServer {
         let addr = app.local_addr().unwrap();
         let shutdown = CancellationToken::new();
         let task = tokio::spawn(app.run(shutdown.clone()));
-        Self { addr, client: reqwest::Client::new(), settings, shutdown, task, _dir: None }
+        Self {
+            addr,
+            client: reqwest::Client::new(),
+            settings,
+            shutdown,
+            task,
+            _dir: None,
+        }
     }
 
     pub fn url(&self, path: &str) -> String {
@@ -86,13 +103,27 @@ impl TestServer {
     }
 
     /// Posts a flight document as `installation`; returns status and body.
-    pub async fn post_flight(&self, installation: &str, doc: &Value, token: Option<&str>) -> (u16, Value) {
+    pub async fn post_flight(
+        &self,
+        installation: &str,
+        doc: &Value,
+        token: Option<&str>,
+    ) -> (u16, Value) {
         let body = serde_json::to_vec(doc).unwrap();
-        self.post_raw(&format!("/v1/installations/{installation}/flights"), body, token).await
+        self.post_raw(
+            &format!("/v1/installations/{installation}/flights"),
+            body,
+            token,
+        )
+        .await
     }
 
     pub async fn post_raw(&self, path: &str, body: Vec<u8>, token: Option<&str>) -> (u16, Value) {
-        let mut request = self.client.post(self.url(path)).header("content-type", "application/json").body(body);
+        let mut request = self
+            .client
+            .post(self.url(path))
+            .header("content-type", "application/json")
+            .body(body);
         if let Some(token) = token {
             request = request.bearer_auth(token);
         }
@@ -123,7 +154,11 @@ impl TestServer {
     /// Graceful stop; returns once the application has ended.
     pub async fn stop(self) {
         self.shutdown.cancel();
-        tokio::time::timeout(Duration::from_secs(20), self.task).await.unwrap().unwrap().unwrap();
+        tokio::time::timeout(Duration::from_secs(20), self.task)
+            .await
+            .unwrap()
+            .unwrap()
+            .unwrap();
     }
 }
 
@@ -131,12 +166,19 @@ impl TestServer {
 pub async fn into_json(response: reqwest::Response) -> (u16, Value) {
     let status = response.status().as_u16();
     let bytes = response.bytes().await.unwrap();
-    (status, serde_json::from_slice(&bytes).unwrap_or(Value::Null))
+    (
+        status,
+        serde_json::from_slice(&bytes).unwrap_or(Value::Null),
+    )
 }
 
 pub async fn wait_for_job(client: &reqwest::Client, base: &str, job: i64) -> Value {
     for _ in 0..1500 {
-        let response = client.get(format!("{base}/v1/jobs/{job}")).send().await.unwrap();
+        let response = client
+            .get(format!("{base}/v1/jobs/{job}"))
+            .send()
+            .await
+            .unwrap();
         let (status, body) = into_json(response).await;
         assert_eq!(status, 200, "{body}");
         if body["state"] == "succeeded" || body["state"] == "failed" {
@@ -152,8 +194,14 @@ pub async fn wait_for_job(client: &reqwest::Client, base: &str, job: i64) -> Val
 pub fn assert_problem(status: u16, body: &Value, expected: u16, pointer: Option<&str>) {
     assert_eq!(status, expected, "{body}");
     assert_eq!(body["status"], expected, "{body}");
-    assert!(body["type"].as_str().is_some_and(|t| !t.is_empty()), "{body}");
-    assert!(body["title"].is_string() && body["detail"].is_string(), "{body}");
+    assert!(
+        body["type"].as_str().is_some_and(|t| !t.is_empty()),
+        "{body}"
+    );
+    assert!(
+        body["title"].is_string() && body["detail"].is_string(),
+        "{body}"
+    );
     if let Some(pointer) = pointer {
         assert_eq!(body["pointer"], pointer, "{body}");
     }
