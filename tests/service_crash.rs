@@ -8,10 +8,19 @@ use std::net::TcpListener;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use service_support::{expected_state, flight, into_json, wait_for_job};
+use serde_json::Value;
+use service_support::{expected_state, into_json, sxb_named, wait_for_job};
 
 const INSTALLATION: &str = "sxb-crash";
 const FLIGHTS: usize = 40;
+
+/// The SXB block with tie points (tens of ms per adjustment), re-labelled.
+fn flight(flight_id: &str) -> Value {
+    let mut doc = sxb_named("sxb-wsmart");
+    doc["installation"] = INSTALLATION.into();
+    doc["flight_id"] = flight_id.into();
+    doc
+}
 
 fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0")
@@ -67,7 +76,7 @@ async fn sigkill_while_jobs_run_loses_nothing_and_runs_nothing_twice() {
     wait_ready(&client, &base, &mut child).await;
     let mut acknowledged = Vec::new();
     for i in 0..FLIGHTS {
-        let doc = flight(INSTALLATION, &format!("k{i}"), "2016-06-22");
+        let doc = flight(&format!("k{i}"));
         let response = client
             .post(format!("{base}/v1/installations/{INSTALLATION}/flights"))
             .json(&doc)
@@ -78,15 +87,39 @@ async fn sigkill_while_jobs_run_loses_nothing_and_runs_nothing_twice() {
         assert_eq!(status, 202, "{body}");
         acknowledged.push((format!("k{i}"), body["job"].as_i64().unwrap()));
     }
-    // SIGKILL: no drain, no cleanup; whatever runs stays `running` in the database.
+    // Kill once the workers are under way: SIGKILL, no drain, no cleanup; whatever runs stays
+    // `running` in the database.
+    let first = acknowledged[0].1;
+    for _ in 0..500 {
+        let (_, job) = into_json(
+            client
+                .get(format!("{base}/v1/jobs/{first}"))
+                .send()
+                .await
+                .unwrap(),
+        )
+        .await;
+        if job["state"] != "queued" {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
     child.kill().unwrap();
     child.wait().unwrap();
+    let store = dgcal::store::Store::connect(&db).await.unwrap();
+    let at_kill = store.queue_counts().await.unwrap();
+    store.close().await;
+    eprintln!("at SIGKILL: {at_kill:?}");
+    assert_eq!(
+        at_kill.queued + at_kill.running + at_kill.succeeded + at_kill.failed,
+        FLIGHTS as i64
+    );
 
     let port = free_port();
     let base = format!("http://127.0.0.1:{port}");
     let mut child = start(&db, port);
     wait_ready(&client, &base, &mut child).await;
-    let expected = expected_state(&flight(INSTALLATION, "any", "2016-06-22"));
+    let expected = expected_state(&flight("any"));
     for (flight_id, job) in &acknowledged {
         let done = wait_for_job(&client, &base, *job).await;
         assert_eq!(done["state"], expected, "{done}");

@@ -16,11 +16,17 @@ pub const REQUIRE_ENGINE_SUCCESS: bool = true;
 
 /// The real aerial block of `../shared/external/sxb/` (a valid `dgcal.flight/1` document).
 pub fn sxb_document() -> Value {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/external/sxb/sxb-w-op0.flight.json"
+    sxb_named("sxb-w-op0")
+}
+
+/// One of the SXB flights by name: `sxb-w-op0` (5 images, control only) or `sxb-wsmart`
+/// (with 365 tie points, ~10× the work).
+pub fn sxb_named(name: &str) -> Value {
+    let path = format!(
+        "{}/../shared/external/sxb/{name}.flight.json",
+        env!("CARGO_MANIFEST_DIR")
     );
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     serde_json::from_str(&text).unwrap()
 }
 
