@@ -1,0 +1,188 @@
+//! Days are the unit: duplicate records are dropped and the flights of one day combined.
+//!
+//! How a day is combined from its k flights:
+//! - boresight: where every flight has a full covariance, the generalised inverse-variance mean
+//!   x = (Σ Σᵢ⁻¹)⁻¹ Σ Σᵢ⁻¹ xᵢ with covariance (Σ Σᵢ⁻¹)⁻¹; else where every flight has σ, the
+//!   per-angle inverse-variance mean with σ = (Σ 1/σᵢ²)^-½; else the plain mean, without σ;
+//! - EO STDs, check-point RMS and σ0: the pooled root mean square sqrt(Σ sᵢ² / k) (equal weight
+//!   per flight: a calibration flight has a similar number of exposures each time), with the
+//!   degrees of freedom added;
+//! - σ0 test: the day fails where any flight failed (the worst statistic/threshold is kept);
+//! - position offsets: inverse-variance mean, significant where any flight found it so;
+//! - strip offsets and high correlations: all of them (strip ids prefixed by the flight where a
+//!   day has several flights).
+
+use std::collections::BTreeMap;
+
+use chrono::NaiveDate;
+use nalgebra::{Matrix3, Vector3};
+
+use super::day::{Correlation, DayRecord, Sigma0Check, StripOffset, TestedValue};
+
+/// One calendar day of one installation, combined from its flights (radians).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CombinedDay {
+    pub day: NaiveDate,
+    pub flights: Vec<String>,
+    pub sources: Vec<String>,
+    pub boresight: [f64; 3],
+    pub sigma: Option<[f64; 3]>,
+    pub covariance: Option<Matrix3<f64>>,
+    pub eo_std_position_m: Option<[f64; 3]>,
+    pub eo_std_attitude: Option<[f64; 3]>,
+    pub eo_dof: Option<u32>,
+    pub eo_apriori_position_m: Option<[f64; 3]>,
+    pub eo_apriori_attitude: Option<[f64; 3]>,
+    pub strip_offsets: Vec<StripOffset>,
+    pub sigma0: Option<Sigma0Check>,
+    pub position_offset: [Option<TestedValue>; 3],
+    pub correlations: Vec<Correlation>,
+    pub check_rms_dg_m: Option<[f64; 3]>,
+    pub check_rms_integrated_m: Option<[f64; 3]>,
+    pub dg_forecast_rms_m: Option<[f64; 3]>,
+}
+
+/// Drops duplicates (same day, source and flight id: the later record in input order wins, as a
+/// re-import supersedes the earlier one) and combines the flights of each day, sorted by day.
+pub fn combine_days(records: &[&DayRecord]) -> Vec<CombinedDay> {
+    let mut unique: BTreeMap<(NaiveDate, &str, &str), &DayRecord> = BTreeMap::new();
+    for r in records {
+        unique.insert((r.day, r.source.as_str(), r.flight_id.as_deref().unwrap_or("")), r);
+    }
+    let mut by_day: BTreeMap<NaiveDate, Vec<&DayRecord>> = BTreeMap::new();
+    for ((day, _, _), r) in unique {
+        by_day.entry(day).or_default().push(r);
+    }
+    by_day.into_iter().map(|(day, flights)| combine(day, &flights)).collect()
+}
+
+fn flight_name(r: &DayRecord) -> String {
+    r.flight_id.clone().unwrap_or_else(|| r.source.clone())
+}
+
+fn combine(day: NaiveDate, flights: &[&DayRecord]) -> CombinedDay {
+    let (boresight, sigma, covariance) = combine_boresight(flights);
+    let several = flights.len() > 1;
+    let mut sources: Vec<String> = flights.iter().map(|r| r.source.clone()).collect();
+    sources.dedup();
+    CombinedDay {
+        day,
+        flights: flights.iter().map(|r| flight_name(r)).collect(),
+        sources,
+        boresight,
+        sigma,
+        covariance,
+        eo_std_position_m: pooled(flights.iter().map(|r| r.eo_std_position_m)),
+        eo_std_attitude: pooled(flights.iter().map(|r| r.eo_std_attitude_rad)),
+        eo_dof: flights.iter().map(|r| r.eo_dof).sum(),
+        eo_apriori_position_m: flights.iter().find_map(|r| r.eo_apriori_position_m),
+        eo_apriori_attitude: flights.iter().find_map(|r| r.eo_apriori_attitude_rad),
+        strip_offsets: flights
+            .iter()
+            .flat_map(|r| {
+                r.strip_heading_offsets.iter().map(move |s| StripOffset {
+                    strip: if several {
+                        format!("{}/{}", flight_name(r), s.strip)
+                    } else {
+                        s.strip.clone()
+                    },
+                    ..s.clone()
+                })
+            })
+            .collect(),
+        sigma0: combine_sigma0(flights),
+        position_offset: std::array::from_fn(|axis| {
+            combine_tested(flights.iter().filter_map(|r| r.position_offset[axis]))
+        }),
+        correlations: flights.iter().flat_map(|r| r.high_correlations.iter().cloned()).collect(),
+        check_rms_dg_m: pooled(flights.iter().map(|r| r.check_rms_dg_m)),
+        check_rms_integrated_m: pooled(flights.iter().map(|r| r.check_rms_integrated_m)),
+        dg_forecast_rms_m: pooled(flights.iter().map(|r| r.dg_forecast_rms_m)),
+    }
+}
+
+type CombinedBoresight = ([f64; 3], Option<[f64; 3]>, Option<Matrix3<f64>>);
+
+fn combine_boresight(flights: &[&DayRecord]) -> CombinedBoresight {
+    let k = flights.len() as f64;
+    let covariances: Option<Vec<Matrix3<f64>>> = flights
+        .iter()
+        .map(|r| {
+            r.boresight_covariance_rad2
+                .map(|c| Matrix3::from_fn(|i, j| c[i][j]))
+                .or_else(|| r.boresight_sigma_rad.map(|s| Matrix3::from_diagonal(&Vector3::from(s).map(|v| v * v))))
+        })
+        .collect();
+    let full = flights.iter().all(|r| r.boresight_covariance_rad2.is_some());
+    if let Some(covs) = covariances {
+        // Weight matrices; a singular covariance falls through to the plain mean.
+        let weights: Option<Vec<Matrix3<f64>>> = covs.iter().map(|c| c.try_inverse()).collect();
+        if let Some(weights) = weights {
+            let total: Matrix3<f64> = weights.iter().sum();
+            if let Some(cov) = total.try_inverse() {
+                let rhs: Vector3<f64> = weights
+                    .iter()
+                    .zip(flights)
+                    .map(|(w, r)| w * Vector3::from(r.boresight_rad))
+                    .sum();
+                let x = cov * rhs;
+                let sigma = [0, 1, 2].map(|i| cov[(i, i)].sqrt());
+                return ([x[0], x[1], x[2]], Some(sigma), full.then_some(cov));
+            }
+        }
+    }
+    let mean = [0, 1, 2].map(|i| flights.iter().map(|r| r.boresight_rad[i]).sum::<f64>() / k);
+    (mean, None, None)
+}
+
+/// sqrt(mean of squares) per axis over the flights that have the figure.
+fn pooled(values: impl Iterator<Item = Option<[f64; 3]>>) -> Option<[f64; 3]> {
+    let present: Vec<[f64; 3]> = values.flatten().collect();
+    if present.is_empty() {
+        return None;
+    }
+    let n = present.len() as f64;
+    Some([0, 1, 2].map(|i| (present.iter().map(|v| v[i] * v[i]).sum::<f64>() / n).sqrt()))
+}
+
+fn combine_sigma0(flights: &[&DayRecord]) -> Option<Sigma0Check> {
+    let checks: Vec<Sigma0Check> = flights.iter().filter_map(|r| r.sigma0).collect();
+    if checks.is_empty() {
+        return None;
+    }
+    let n = checks.len() as f64;
+    let sigma0 = (checks.iter().map(|c| c.sigma0 * c.sigma0).sum::<f64>() / n).sqrt();
+    // The worst flight (largest statistic relative to its bound) speaks for the day.
+    let worst = checks
+        .iter()
+        .max_by(|a, b| {
+            let ra = a.statistic / a.threshold;
+            let rb = b.statistic / b.threshold;
+            ra.total_cmp(&rb)
+        })
+        .copied()?;
+    Some(Sigma0Check { sigma0, passed: checks.iter().all(|c| c.passed), ..worst })
+}
+
+fn combine_tested(values: impl Iterator<Item = TestedValue>) -> Option<TestedValue> {
+    let values: Vec<TestedValue> = values.collect();
+    if values.is_empty() {
+        return None;
+    }
+    let weights: Vec<f64> = values.iter().map(|v| 1.0 / (v.sigma * v.sigma)).collect();
+    let total: f64 = weights.iter().sum();
+    if !total.is_finite() || total <= 0.0 {
+        let n = values.len() as f64;
+        return Some(TestedValue {
+            value: values.iter().map(|v| v.value).sum::<f64>() / n,
+            sigma: values.iter().map(|v| v.sigma).fold(0.0, f64::max),
+            significant: values.iter().any(|v| v.significant),
+        });
+    }
+    let value = values.iter().zip(&weights).map(|(v, w)| v.value * w).sum::<f64>() / total;
+    Some(TestedValue {
+        value,
+        sigma: total.sqrt().recip(),
+        significant: values.iter().any(|v| v.significant),
+    })
+}

@@ -1,0 +1,218 @@
+//! The inputs of the stability analysis: one [`DayRecord`] per flight (or per imported
+//! calibration), reviewers' decisions and maintenance events. Angles are radians throughout;
+//! the report converts them to the output unit at the very end.
+
+use chrono::{DateTime, NaiveDate, Utc};
+use serde::{Deserialize, Serialize};
+
+use crate::adjust::result::AdjustmentResult;
+use crate::flight::AngleUnit;
+
+/// A value with its standard deviation and the adjustment's significance decision.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TestedValue {
+    pub value: f64,
+    pub sigma: f64,
+    pub significant: bool,
+}
+
+/// The strip-dependent heading offset w0ₛ of one strip (radians), zero-sum over the strips of
+/// its flight (`conventions.md`, "Strip-dependent attitude offsets").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StripOffset {
+    pub strip: String,
+    pub w0_rad: f64,
+    pub sigma_rad: f64,
+}
+
+/// The global test of the a posteriori variance factor, r·σ0² ~ χ²(r), as the adjustment ran it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sigma0Check {
+    pub sigma0: f64,
+    pub passed: bool,
+    /// r·σ0².
+    pub statistic: f64,
+    /// The upper χ² bound the statistic was held against.
+    pub threshold: f64,
+}
+
+/// A pair of calibration parameters whose correlation on this day exceeds the caller's limit,
+/// e.g. (`"brown.dc"`, `"c0"`, 0.97). Names are canonicalised by [`canonical_parameter`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Correlation {
+    pub a: String,
+    pub b: String,
+    pub rho: f64,
+}
+
+/// One flight's (or one imported day's) calibration figures.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct DayRecord {
+    pub installation: String,
+    pub day: NaiveDate,
+    /// `None` for imports that name no flight.
+    pub flight_id: Option<String>,
+    /// `"dgcal"` for the service's own adjustments, else the import's `source`.
+    pub source: String,
+    /// The unit the figures arrived in (information only; values here are radians).
+    pub angle_unit: AngleUnit,
+    /// Boresight misalignment [Δω, Δφ, Δκ] (rad).
+    pub boresight_rad: [f64; 3],
+    pub boresight_sigma_rad: Option<[f64; 3]>,
+    /// Full 3×3 covariance of the boresight (rad²), where the adjustment gives it.
+    pub boresight_covariance_rad2: Option<[[f64; 3]; 3]>,
+    /// STD of GNSS/INS minus control-only positions (table 2), m.
+    pub eo_std_position_m: Option<[f64; 3]>,
+    /// STD of GNSS/INS minus control-only attitudes (table 3), rad.
+    pub eo_std_attitude_rad: Option<[f64; 3]>,
+    /// Degrees of freedom of those STDs (exposures − 1); enables the a priori χ² test.
+    pub eo_dof: Option<u32>,
+    /// The a priori GNSS/INS precision the flight assumed (else the options' value).
+    pub eo_apriori_position_m: Option<[f64; 3]>,
+    pub eo_apriori_attitude_rad: Option<[f64; 3]>,
+    /// Per-strip heading offsets w0ₛ where the adjustment estimated them.
+    pub strip_heading_offsets: Vec<StripOffset>,
+    pub sigma0: Option<Sigma0Check>,
+    /// Block position offsets [a0, b0, c0] (m), each where estimated.
+    pub position_offset: [Option<TestedValue>; 3],
+    /// Parameter pairs with |ρ| above the caller's limit; the analysis applies its own limit too.
+    pub high_correlations: Vec<Correlation>,
+    /// Check-point RMS [X, Y, Z] (m) of direct georeferencing with this day's own calibration.
+    pub check_rms_dg_m: Option<[f64; 3]>,
+    /// Check-point RMS of the integrated (GNSS/INS-AT) solution.
+    pub check_rms_integrated_m: Option<[f64; 3]>,
+    /// Check-point RMS of direct georeferencing with the long-term calibration (table 5),
+    /// computed elsewhere and passed in.
+    pub dg_forecast_rms_m: Option<[f64; 3]>,
+}
+
+/// A reviewer's decision on a day. Reviews are a history: all are kept, the latest (by `at`,
+/// then by input order) decides.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Review {
+    pub day: NaiveDate,
+    pub excluded: bool,
+    pub reason: String,
+    pub reviewer: String,
+    pub at: DateTime<Utc>,
+}
+
+/// What happened to the installation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    Remount,
+    LensExchange,
+    HardLanding,
+    Firmware,
+    ProcessingChange,
+    Other,
+}
+
+/// A maintenance event. Where `segments` is true the calibration changed on `day`: that day and
+/// all later ones form a new segment with statistics of their own.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    pub day: NaiveDate,
+    pub kind: EventKind,
+    pub note: String,
+    pub segments: bool,
+}
+
+/// The canonical report name of a calibration parameter: bare boresight angles and offsets get
+/// their group prefix (`kappa` → `boresight.kappa`, `c0` → `offset.c0`); other names are kept.
+pub fn canonical_parameter(name: &str) -> String {
+    let bare = name.rsplit('.').next().unwrap_or(name);
+    match bare {
+        "omega" | "phi" | "kappa" if !name.starts_with("eo_") => format!("boresight.{bare}"),
+        "a0" | "b0" | "c0" if name == bare || name.starts_with("block.") => {
+            format!("offset.{bare}")
+        }
+        _ => name.to_string(),
+    }
+}
+
+impl DayRecord {
+    /// The record of one dgcal adjustment. `correlation_limit` picks the pairs of
+    /// `calibration_correlation` worth keeping (the analysis applies its own limit again).
+    /// Returns `None` where the boresight was held (`boresight: none`): nothing to monitor.
+    pub fn from_adjustment(result: &AdjustmentResult, correlation_limit: f64) -> Option<Self> {
+        let boresight = result.boresight.as_ref()?;
+        let unit = match result.angle_unit.as_str() {
+            "deg" => AngleUnit::Deg,
+            "rad" => AngleUnit::Rad,
+            _ => AngleUnit::Gon,
+        };
+        let k = unit.to_rad();
+        let day = NaiveDate::parse_from_str(&result.day, "%Y-%m-%d").ok()?;
+        let block = result.eo_differences.block.as_ref();
+        let position_offset = result
+            .position_offsets
+            .iter()
+            .find(|g| g.group == "block")
+            .map(|g| {
+                [&g.a0, &g.b0, &g.c0].map(|e| {
+                    e.as_ref().filter(|e| !e.eliminated).map(|e| TestedValue {
+                        value: e.value,
+                        sigma: e.sigma,
+                        significant: e.significant,
+                    })
+                })
+            })
+            .unwrap_or([None; 3]);
+        let strip_heading_offsets = result
+            .attitude_offsets
+            .iter()
+            .filter_map(|g| {
+                g.w0.as_ref().map(|w| StripOffset {
+                    strip: g.group.clone(),
+                    w0_rad: w.value * k,
+                    sigma_rad: w.sigma * k,
+                })
+            })
+            .collect();
+        let cc = &result.calibration_correlation;
+        let mut high_correlations = Vec::new();
+        for (i, row) in cc.matrix.iter().enumerate() {
+            for (j, &rho) in row.iter().enumerate().skip(i + 1) {
+                if rho.abs() > correlation_limit && i < cc.names.len() && j < cc.names.len() {
+                    high_correlations.push(Correlation {
+                        a: cc.names[i].clone(),
+                        b: cc.names[j].clone(),
+                        rho,
+                    });
+                }
+            }
+        }
+        Some(Self {
+            installation: result.installation.clone(),
+            day,
+            flight_id: Some(result.flight_id.clone()),
+            source: "dgcal".to_string(),
+            angle_unit: unit,
+            boresight_rad: [boresight.omega.value, boresight.phi.value, boresight.kappa.value]
+                .map(|v| v * k),
+            boresight_sigma_rad: Some(
+                [boresight.omega.sigma, boresight.phi.sigma, boresight.kappa.sigma].map(|s| s * k),
+            ),
+            boresight_covariance_rad2: None,
+            eo_std_position_m: block.and_then(|b| b.position_std_m),
+            eo_std_attitude_rad: block.and_then(|b| b.attitude_std).map(|a| a.map(|v| v * k)),
+            eo_dof: block.and_then(|b| u32::try_from(b.n.saturating_sub(1)).ok()),
+            eo_apriori_position_m: None,
+            eo_apriori_attitude_rad: None,
+            strip_heading_offsets,
+            sigma0: Some(Sigma0Check {
+                sigma0: result.sigma0,
+                passed: result.sigma0_test.passed,
+                statistic: result.sigma0_test.statistic,
+                threshold: result.sigma0_test.upper,
+            }),
+            position_offset,
+            high_correlations,
+            check_rms_dg_m: result.check_points.direct_georeferencing.rms_m,
+            check_rms_integrated_m: result.check_points.integrated.rms_m,
+            dg_forecast_rms_m: None,
+        })
+    }
+}

@@ -1,0 +1,384 @@
+//! The automatic flags that do not depend on time order: GNSS/INS quality, strip-dependent
+//! attitude jumps, boresight outliers, the σ0 test, position offsets, unresolvable parameters.
+//! Each compares a day with the robust (median/MAD) picture of all days, so the days' order
+//! cannot matter. The sequential tests (χ², CUSUM) live in `change.rs`.
+
+use serde::Serialize;
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
+use super::combine::CombinedDay;
+use super::day::canonical_parameter;
+use super::options::StabilityOptions;
+use super::statistics::{median, robust_scale, standard_normal};
+use crate::flight::AngleUnit;
+
+/// What a flag says is wrong with a day.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlagKind {
+    /// EO differences (tables 2, 3) much worse than the installation's typical level or than
+    /// the a priori precision.
+    GnssInsQuality,
+    /// Heading offsets that differ between strips (gyro scale factor, seed paper Feb 18).
+    StripAttitudeJump,
+    /// A boresight angle far from the robust long-term centre.
+    BoresightOutlier,
+    /// σ0 failed its global test.
+    Sigma0Test,
+    /// A significant position offset unlike the other days'.
+    PositionOffset,
+    /// χ² congruence test of the boresight triple against the accepted calibration.
+    ChangeTest,
+    /// Two-sided CUSUM of one angle: a step or a slow drift.
+    Cusum,
+    /// A boresight angle too correlated with another parameter to be resolved on this day.
+    Unresolvable,
+}
+
+impl FlagKind {
+    /// The snake_case name the report uses.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::GnssInsQuality => "gnss_ins_quality",
+            Self::StripAttitudeJump => "strip_attitude_jump",
+            Self::BoresightOutlier => "boresight_outlier",
+            Self::Sigma0Test => "sigma0_test",
+            Self::PositionOffset => "position_offset",
+            Self::ChangeTest => "change_test",
+            Self::Cusum => "cusum",
+            Self::Unresolvable => "unresolvable",
+        }
+    }
+}
+
+/// One automatic flag with its evidence.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Flag {
+    pub kind: FlagKind,
+    pub parameter: String,
+    pub statistic: f64,
+    pub threshold: f64,
+    pub message: String,
+}
+
+pub(crate) const ANGLES: [&str; 3] = ["omega", "phi", "kappa"];
+const ANGLE_SYMBOLS: [&str; 3] = ["ω", "φ", "κ"];
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+pub(crate) fn fmt_angle(rad: f64, unit: AngleUnit) -> String {
+    match unit {
+        AngleUnit::Rad => format!("{:.3e} rad", rad),
+        _ => format!("{:.4} {}", unit.from_rad(rad), unit.name()),
+    }
+}
+
+/// The order-independent flags and unresolved parameters of every day.
+pub(crate) struct StaticFlags {
+    pub flags: Vec<Vec<Flag>>,
+    pub unresolved: Vec<Vec<String>>,
+}
+
+/// `segment[i]` is day i's segment; `review_excluded[i]` keeps excluded days out of the robust
+/// centres (their EO quality still counts towards the typical level: it describes the GNSS/INS).
+pub(crate) fn static_flags(
+    days: &[CombinedDay],
+    segment: &[usize],
+    review_excluded: &[bool],
+    options: &StabilityOptions,
+) -> StaticFlags {
+    let mut flags: Vec<Vec<Flag>> = vec![Vec::new(); days.len()];
+    let unresolved: Vec<Vec<String>> =
+        days.iter().map(|d| unresolved_parameters(d, options.correlation_limit)).collect();
+    gnss_ins_quality(days, options, &mut flags);
+    for (day, out) in days.iter().zip(flags.iter_mut()) {
+        strip_attitude_jump(day, options, out);
+        sigma0_test(day, out);
+    }
+    for (i, names) in unresolved.iter().enumerate() {
+        for name in names.iter().filter(|n| n.starts_with("boresight.")) {
+            let (partner, rho) = strongest_partner(&days[i], name);
+            flags[i].push(Flag {
+                kind: FlagKind::Unresolvable,
+                parameter: name.clone(),
+                statistic: rho.abs(),
+                threshold: options.correlation_limit,
+                message: format!(
+                    "{name} correlates with {partner} at ρ = {rho:.3} (limit {:.2}): not resolvable \
+                     on this day, so it is kept out of the long-term statistics.",
+                    options.correlation_limit
+                ),
+            });
+        }
+    }
+    let n_segments = segment.last().map_or(0, |s| s + 1);
+    for s in 0..n_segments {
+        let members: Vec<usize> = (0..days.len()).filter(|&i| segment[i] == s).collect();
+        boresight_outliers(days, &members, review_excluded, options, &mut flags);
+        position_offsets(days, &members, review_excluded, &unresolved, options, &mut flags);
+    }
+    StaticFlags { flags, unresolved }
+}
+
+fn unresolved_parameters(day: &CombinedDay, limit: f64) -> Vec<String> {
+    let mut names: Vec<String> = day
+        .correlations
+        .iter()
+        .filter(|c| c.rho.abs() > limit)
+        .flat_map(|c| [canonical_parameter(&c.a), canonical_parameter(&c.b)])
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+}
+
+fn strongest_partner(day: &CombinedDay, name: &str) -> (String, f64) {
+    day.correlations
+        .iter()
+        .filter_map(|c| {
+            let (a, b) = (canonical_parameter(&c.a), canonical_parameter(&c.b));
+            if a == name {
+                Some((b, c.rho))
+            } else if b == name {
+                Some((a, c.rho))
+            } else {
+                None
+            }
+        })
+        .max_by(|x, y| x.1.abs().total_cmp(&y.1.abs()))
+        .unwrap_or_default()
+}
+
+/// Per EO axis: ratio to the median day, against max(eo_ratio_min, 1 + z₁₋α · 1.4826·MAD/median)
+/// (a robust one-sided z-test on the STDs, with a floor for tight installations); and, where
+/// the a priori precision and degrees of freedom are known, ν·s²/σ²_prior against χ²₁₋α(ν).
+fn gnss_ins_quality(days: &[CombinedDay], options: &StabilityOptions, flags: &mut [Vec<Flag>]) {
+    let z = standard_normal().inverse_cdf(1.0 - options.alpha);
+    let unit = options.angle_unit;
+    for attitude in [false, true] {
+        let get = |d: &CombinedDay| if attitude { d.eo_std_attitude } else { d.eo_std_position_m };
+        for axis in 0..3 {
+            let parameter = if attitude {
+                format!("eo_std_attitude.{}", ANGLES[axis])
+            } else {
+                format!("eo_std_position.{}", AXES[axis])
+            };
+            let show = |v: f64| if attitude { fmt_angle(v, unit) } else { format!("{v:.3} m") };
+            let what = if attitude {
+                format!("attitude {}", ANGLE_SYMBOLS[axis])
+            } else {
+                format!("position {}", AXES[axis].to_uppercase())
+            };
+            let values: Vec<f64> = days.iter().filter_map(|d| get(d).map(|v| v[axis])).collect();
+            let typical = if values.len() >= options.min_days_robust {
+                median(&values).zip(robust_scale(&values)).filter(|(m, _)| *m > 0.0)
+            } else {
+                None
+            };
+            for (day, out) in days.iter().zip(flags.iter_mut()) {
+                let Some(s) = get(day).map(|v| v[axis]) else { continue };
+                if let Some((med, scale)) = typical {
+                    let ratio = s / med;
+                    let threshold = options.eo_ratio_min.max(1.0 + z * scale / med);
+                    if ratio > threshold {
+                        out.push(Flag {
+                            kind: FlagKind::GnssInsQuality,
+                            parameter: parameter.clone(),
+                            statistic: ratio,
+                            threshold,
+                            message: format!(
+                                "GNSS/INS {what}: the STD of the EO differences is {}, {ratio:.1} × \
+                                 the median day's {} (limit {threshold:.1} ×); this day's GNSS/INS \
+                                 is worse than usual and its boresight less reliable.",
+                                show(s),
+                                show(med)
+                            ),
+                        });
+                    }
+                }
+                let prior = if attitude {
+                    day.eo_apriori_attitude.or(options.apriori_eo_attitude_rad)
+                } else {
+                    day.eo_apriori_position_m.or(options.apriori_eo_position_m)
+                };
+                if let (Some(prior), Some(dof)) = (prior, day.eo_dof.filter(|&d| d > 0)) {
+                    let Ok(chi2) = ChiSquared::new(f64::from(dof)) else { continue };
+                    let threshold = chi2.inverse_cdf(1.0 - options.alpha);
+                    let statistic = f64::from(dof) * (s / prior[axis]).powi(2);
+                    if statistic > threshold {
+                        out.push(Flag {
+                            kind: FlagKind::GnssInsQuality,
+                            parameter: parameter.clone(),
+                            statistic,
+                            threshold,
+                            message: format!(
+                                "GNSS/INS {what}: the STD of the EO differences, {}, exceeds the a \
+                                 priori {} (χ² = {statistic:.1} > {threshold:.1} with {dof} degrees \
+                                 of freedom).",
+                                show(s),
+                                show(prior[axis])
+                            ),
+                        });
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Zero-sum heading offsets w0ₛ: any |w0ₛ|/σₛ beyond the two-sided normal quantile (Bonferroni
+/// over the strips) means κ jumps between strips.
+fn strip_attitude_jump(day: &CombinedDay, options: &StabilityOptions, out: &mut Vec<Flag>) {
+    let strips = &day.strip_offsets;
+    if strips.len() < 2 {
+        return;
+    }
+    let m = strips.len() as f64;
+    let threshold = standard_normal().inverse_cdf(1.0 - options.alpha / (2.0 * m));
+    let worst = strips
+        .iter()
+        .filter(|s| s.sigma_rad > 0.0)
+        .map(|s| (s, s.w0_rad.abs() / s.sigma_rad))
+        .max_by(|a, b| a.1.total_cmp(&b.1));
+    let Some((_, statistic)) = worst else { return };
+    if statistic <= threshold {
+        return;
+    }
+    let hi = strips.iter().max_by(|a, b| a.w0_rad.total_cmp(&b.w0_rad)).unwrap_or(&strips[0]);
+    let lo = strips.iter().min_by(|a, b| a.w0_rad.total_cmp(&b.w0_rad)).unwrap_or(&strips[0]);
+    out.push(Flag {
+        kind: FlagKind::StripAttitudeJump,
+        parameter: "attitude_offsets.w0".to_string(),
+        statistic,
+        threshold,
+        message: format!(
+            "The GNSS/INS heading κ jumps by {} between strip {} and strip {} (|w0|/σ = \
+             {statistic:.1} > {threshold:.2}); typical of a gyro scale-factor error between \
+             opposite flight directions.",
+            fmt_angle(hi.w0_rad - lo.w0_rad, options.angle_unit),
+            hi.strip,
+            lo.strip
+        ),
+    });
+}
+
+fn sigma0_test(day: &CombinedDay, out: &mut Vec<Flag>) {
+    let Some(check) = day.sigma0 else { return };
+    if check.passed {
+        return;
+    }
+    out.push(Flag {
+        kind: FlagKind::Sigma0Test,
+        parameter: "sigma0".to_string(),
+        statistic: check.statistic,
+        threshold: check.threshold,
+        message: format!(
+            "σ0 = {:.3} fails the global test (r·σ0² = {:.1} beyond {:.1}): the stochastic model \
+             does not fit this day's observations.",
+            check.sigma0, check.statistic, check.threshold
+        ),
+    });
+}
+
+/// |x − median| / sqrt(σ² + (1.4826·MAD)²) per angle against the two-sided normal quantile;
+/// centre and spread from the segment's days that no reviewer excluded.
+fn boresight_outliers(
+    days: &[CombinedDay],
+    members: &[usize],
+    review_excluded: &[bool],
+    options: &StabilityOptions,
+    flags: &mut [Vec<Flag>],
+) {
+    let threshold = standard_normal().inverse_cdf(1.0 - options.alpha / 2.0);
+    for axis in 0..3 {
+        let values: Vec<f64> = members
+            .iter()
+            .filter(|&&i| !review_excluded[i])
+            .map(|&i| days[i].boresight[axis])
+            .collect();
+        if values.len() < options.min_days_robust {
+            return;
+        }
+        let (Some(centre), Some(scale)) = (median(&values), robust_scale(&values)) else { return };
+        for &i in members {
+            let sigma = days[i].sigma.map_or(0.0, |s| s[axis]);
+            let denominator = (sigma * sigma + scale * scale).sqrt();
+            if denominator <= 0.0 {
+                continue;
+            }
+            let deviation = days[i].boresight[axis] - centre;
+            let statistic = deviation.abs() / denominator;
+            if statistic > threshold {
+                let unit = options.angle_unit;
+                flags[i].push(Flag {
+                    kind: FlagKind::BoresightOutlier,
+                    parameter: format!("boresight.{}", ANGLES[axis]),
+                    statistic,
+                    threshold,
+                    message: format!(
+                        "Boresight Δ{} is {} from the long-term median {}, {statistic:.1} times \
+                         its combined σ and between-day scatter ({}); limit {threshold:.2}.",
+                        ANGLE_SYMBOLS[axis],
+                        fmt_angle(deviation, unit),
+                        fmt_angle(centre, unit),
+                        fmt_angle(denominator, unit)
+                    ),
+                });
+            }
+        }
+    }
+}
+
+/// A block offset that is significant on its day and |v − median| / sqrt(σ² + scale²) beyond the
+/// two-sided normal quantile, among the segment's days that estimated it.
+fn position_offsets(
+    days: &[CombinedDay],
+    members: &[usize],
+    review_excluded: &[bool],
+    unresolved: &[Vec<String>],
+    options: &StabilityOptions,
+    flags: &mut [Vec<Flag>],
+) {
+    let threshold = standard_normal().inverse_cdf(1.0 - options.alpha / 2.0);
+    for (axis, name) in ["a0", "b0", "c0"].iter().enumerate() {
+        let parameter = format!("offset.{name}");
+        let usable = |i: usize| !unresolved[i].contains(&parameter);
+        let values: Vec<f64> = members
+            .iter()
+            .filter(|&&i| !review_excluded[i] && usable(i))
+            .filter_map(|&i| days[i].position_offset[axis].map(|o| o.value))
+            .collect();
+        if values.len() < options.min_days_robust {
+            continue;
+        }
+        let (Some(centre), Some(scale)) = (median(&values), robust_scale(&values)) else {
+            continue;
+        };
+        for &i in members {
+            let Some(offset) = days[i].position_offset[axis].filter(|o| o.significant) else {
+                continue;
+            };
+            if !usable(i) {
+                continue;
+            }
+            let denominator = (offset.sigma * offset.sigma + scale * scale).sqrt();
+            if denominator <= 0.0 {
+                continue;
+            }
+            let statistic = (offset.value - centre).abs() / denominator;
+            if statistic > threshold {
+                flags[i].push(Flag {
+                    kind: FlagKind::PositionOffset,
+                    parameter: parameter.clone(),
+                    statistic,
+                    threshold,
+                    message: format!(
+                        "Position offset {name} = {:.3} m ± {:.3} m is significant and unlike the \
+                         other days (median {centre:.3} m, {statistic:.1} × the combined scatter \
+                         {denominator:.3} m; limit {threshold:.2}).",
+                        offset.value, offset.sigma
+                    ),
+                });
+            }
+        }
+    }
+}

@@ -1,0 +1,376 @@
+//! The seed paper's tables 2–5 as imported days: table 4's mean and population STD, the
+//! excluded-day STDs, the Feb 18/19 GNSS/INS flags, a clean Feb 21; order independence and
+//! idempotent imports; the change tests on synthetic series.
+
+use chrono::{DateTime, Days, NaiveDate, Utc};
+use dgcal::flight::AngleUnit;
+use dgcal::stability::{
+    DayRecord, Event, EventKind, FlagKind, Review, StabilityOptions, StabilityReport, analyse,
+    recommendation_history, recommended_on, render_csv, series,
+};
+use rand::{SeedableRng, rngs::StdRng};
+use rand_distr::{Distribution, Normal};
+
+const GON: f64 = std::f64::consts::PI / 200.0;
+
+/// The paper's eight days (values from /work/shared/seed/paper-tables.json): day, flights,
+/// table 2 (m), table 3 (gon), table 4 (gon), table 5 (m).
+#[rustfmt::skip]
+const PAPER: [(&str, &str, [f64; 3], [f64; 3], [f64; 3], [f64; 3]); 8] = [
+    ("2001-01-29", "1+2",   [0.183, 0.233, 0.148], [0.0079, 0.0053, 0.0086], [0.4851, 0.0702, -0.1349], [0.174, 0.091, 0.536]),
+    ("2001-01-31", "5+6",   [0.151, 0.357, 0.077], [0.0066, 0.0079, 0.0053], [0.4805, 0.0656, -0.1278], [0.211, 0.066, 0.575]),
+    ("2001-02-05", "8+9",   [0.274, 0.252, 0.103], [0.0021, 0.0066, 0.0109], [0.4882, 0.0607, -0.1124], [0.194, 0.112, 0.385]),
+    ("2001-02-18", "10+11", [0.197, 0.156, 0.118], [0.0058, 0.0034, 0.0226], [0.4880, 0.0617, -0.1431], [0.076, 0.170, 0.365]),
+    ("2001-02-19", "12+13", [0.090, 0.130, 0.050], [0.0052, 0.0051, 0.0439], [0.4782, 0.0689, -0.1207], [0.184, 0.167, 0.380]),
+    ("2001-02-21", "14+15", [0.226, 0.199, 0.135], [0.0029, 0.0061, 0.0052], [0.4901, 0.0563, -0.1289], [0.072, 0.078, 0.270]),
+    ("2001-02-24", "16+17", [0.223, 0.123, 0.184], [0.0029, 0.0059, 0.0069], [0.4870, 0.0629, -0.1328], [0.073, 0.077, 0.463]),
+    ("2001-03-12", "18+19", [0.136, 0.183, 0.122], [0.0051, 0.0051, 0.0076], [0.4900, 0.0557, -0.1348], [0.088, 0.094, 0.436]),
+];
+const RECOMPUTED_MEAN: [f64; 3] = [0.4858875, 0.06275, -0.129425];
+const RECOMPUTED_STD: [f64; 3] = [0.0040995, 0.0049759, 0.008847];
+const RECOMPUTED_STD_WITHOUT_3_4_5: [f64; 3] = [0.0035612, 0.0055334, 0.0029669];
+
+fn date(s: &str) -> NaiveDate {
+    NaiveDate::parse_from_str(s, "%Y-%m-%d").unwrap()
+}
+
+fn at(s: &str) -> DateTime<Utc> {
+    DateTime::parse_from_rfc3339(s).unwrap().with_timezone(&Utc)
+}
+
+fn paper_days() -> Vec<DayRecord> {
+    PAPER
+        .iter()
+        .map(|(day, flights, pos, att, bore, dg)| DayRecord {
+            installation: "rmk-top30".into(),
+            day: date(day),
+            flight_id: Some((*flights).into()),
+            source: "cramer-stallmann-2001".into(),
+            angle_unit: AngleUnit::Gon,
+            boresight_rad: bore.map(|v| v * GON),
+            eo_std_position_m: Some(*pos),
+            eo_std_attitude_rad: Some(att.map(|v| v * GON)),
+            dg_forecast_rms_m: Some(*dg),
+            ..Default::default()
+        })
+        .collect()
+}
+
+fn exclude_3_4_5() -> Vec<Review> {
+    ["2001-02-05", "2001-02-18", "2001-02-19"]
+        .iter()
+        .map(|d| Review {
+            day: date(d),
+            excluded: true,
+            reason: "GNSS/INS attitude κ worse than 0.01 gon (paper, section 4.2)".into(),
+            reviewer: "mcramer".into(),
+            at: at("2001-03-20T09:00:00Z"),
+        })
+        .collect()
+}
+
+#[track_caller]
+fn assert_close(got: [f64; 3], want: [f64; 3], tol: f64, what: &str) {
+    for i in 0..3 {
+        assert!((got[i] - want[i]).abs() <= tol, "{what}[{i}]: got {}, want {} ± {tol}", got[i], want[i]);
+    }
+}
+
+fn day<'a>(report: &'a StabilityReport, d: &str) -> &'a dgcal::stability::ReportDay {
+    report.days.iter().find(|x| x.day == date(d)).unwrap()
+}
+
+#[test]
+fn table_4_mean_and_population_std() {
+    let report = analyse(&paper_days(), &[], &[], &StabilityOptions::default());
+    assert_eq!(report.angle_unit, "gon");
+    let all = &report.summary.all;
+    assert_eq!(all.n, 8);
+    assert_close(all.mean.unwrap(), RECOMPUTED_MEAN, 1e-6, "mean");
+    assert_close(all.std_population.unwrap(), RECOMPUTED_STD, 1e-6, "std_population");
+    // As printed in table 4 (the paper rounds from unrounded per-day values: φ prints 0.0049).
+    assert_close(all.mean.unwrap(), [0.4859, 0.0628, -0.1294], 5e-5 + 1e-9, "printed mean");
+    assert_close(all.std_population.unwrap(), [0.0041, 0.0049, 0.0088], 1e-4, "printed std");
+    // The sample STD is the population STD times sqrt(n / (n − 1)).
+    let ratio = (8.0f64 / 7.0).sqrt();
+    assert_close(all.std_sample.unwrap(), RECOMPUTED_STD.map(|s| s * ratio), 1e-6, "std_sample");
+    // Table 5's mean row.
+    assert_close(report.dg_forecast_summary.mean_rms_m.unwrap(), [0.134, 0.106, 0.426], 5e-4, "dg");
+    assert_eq!(report.dg_forecast.len(), 8);
+}
+
+#[test]
+fn excluding_days_3_to_5_by_review_reproduces_the_paper() {
+    let report = analyse(&paper_days(), &exclude_3_4_5(), &[], &StabilityOptions::default());
+    let accepted = &report.summary.accepted;
+    assert_eq!(accepted.n, 5, "only days 3-5 are left out: {:#?}", report.days);
+    let std = accepted.std_population.unwrap();
+    assert_close(std, RECOMPUTED_STD_WITHOUT_3_4_5, 1e-6, "std without 3-5");
+    assert_close(std, [0.0036, 0.0055, 0.0030], 5e-5, "rounded");
+    // The recommendation rests on the same five days; σ = s_sample / √n.
+    let rec = &report.recommended;
+    assert_eq!(rec.days.len(), 5);
+    let b = rec.boresight.unwrap();
+    let mean = accepted.mean.unwrap();
+    let sample = accepted.std_sample.unwrap();
+    for (i, angle) in b.as_array().iter().enumerate() {
+        assert!((angle.value - mean[i]).abs() < 1e-12);
+        assert!((angle.sigma.unwrap() - sample[i] / 5f64.sqrt()).abs() < 1e-12);
+    }
+    let reviewed = day(&report, "2001-02-05");
+    assert!(reviewed.excluded);
+    assert_eq!(reviewed.review.as_ref().unwrap().reviewer, "mcramer");
+}
+
+#[test]
+fn feb_18_and_19_are_flagged_for_gnss_ins_kappa_and_feb_21_is_clean() {
+    let report = analyse(&paper_days(), &[], &[], &StabilityOptions::default());
+    for (d, ratio) in [("2001-02-18", 2.8), ("2001-02-19", 5.4)] {
+        let flags = &day(&report, d).flags;
+        let kappa = flags
+            .iter()
+            .find(|f| f.kind == FlagKind::GnssInsQuality && f.parameter == "eo_std_attitude.kappa")
+            .unwrap_or_else(|| panic!("{d} not flagged for κ: {flags:#?}"));
+        assert!((kappa.statistic - ratio).abs() < 0.05, "{d}: ratio {}", kappa.statistic);
+        assert!(kappa.threshold < kappa.statistic);
+        assert!(kappa.message.contains("0.0081 gon"), "{}", kappa.message);
+        assert!(day(&report, d).excluded, "flagged and not reviewed: excluded");
+    }
+    let feb21 = day(&report, "2001-02-21");
+    assert!(feb21.flags.is_empty(), "Feb 21 carries flags: {:#?}", feb21.flags);
+    assert!(!feb21.excluded);
+    // No other quality flag: the remaining STDs are within the typical scatter.
+    for d in &report.days {
+        if ![date("2001-02-18"), date("2001-02-19")].contains(&d.day) {
+            assert!(
+                d.flags.iter().all(|f| f.kind != FlagKind::GnssInsQuality),
+                "{}: {:#?}",
+                d.day,
+                d.flags
+            );
+        }
+    }
+}
+
+#[test]
+fn input_order_and_duplicate_imports_change_nothing() {
+    let options = StabilityOptions::default();
+    let reviews = exclude_3_4_5();
+    let reference = serde_json::to_value(analyse(&paper_days(), &reviews, &[], &options)).unwrap();
+    let mut reversed = paper_days();
+    reversed.reverse();
+    let mut shuffled = paper_days();
+    shuffled.swap(0, 5);
+    shuffled.swap(2, 7);
+    shuffled.swap(1, 4);
+    let mut twice = paper_days();
+    twice.extend(paper_days());
+    let mut reviews_reversed = reviews.clone();
+    reviews_reversed.reverse();
+    for (what, days, reviews) in [
+        ("reversed", reversed, &reviews),
+        ("shuffled", shuffled, &reviews_reversed),
+        ("duplicated", twice, &reviews),
+    ] {
+        let got = serde_json::to_value(analyse(&days, reviews, &[], &options)).unwrap();
+        assert_eq!(got, reference, "{what}");
+    }
+}
+
+#[test]
+fn the_latest_review_wins_and_the_history_is_counted() {
+    let mut reviews = exclude_3_4_5();
+    reviews.push(Review {
+        day: date("2001-02-05"),
+        excluded: false,
+        reason: "κ STD only 1.3 × the median day: accepted".into(),
+        reviewer: "jkremer".into(),
+        at: at("2001-03-21T09:00:00Z"),
+    });
+    // An older review arriving last does not override the newer one.
+    reviews.push(Review { at: at("2001-03-01T00:00:00Z"), ..reviews[1].clone() });
+    reviews[1].excluded = false;
+    let report = analyse(&paper_days(), &reviews, &[], &StabilityOptions::default());
+    let feb05 = day(&report, "2001-02-05");
+    assert!(!feb05.excluded);
+    assert_eq!(feb05.review.as_ref().unwrap().count, 2);
+    assert_eq!(feb05.review.as_ref().unwrap().reviewer, "jkremer");
+    let feb18 = day(&report, "2001-02-18");
+    assert!(!feb18.excluded, "the review of 03-20 (accept) is newer than the one of 03-01");
+    assert_eq!(report.summary.accepted.n, 7);
+}
+
+#[test]
+fn output_unit_follows_the_options() {
+    let options = StabilityOptions { angle_unit: AngleUnit::Deg, ..Default::default() };
+    let report = analyse(&paper_days(), &[], &[], &options);
+    assert_eq!(report.angle_unit, "deg");
+    let mean = report.summary.all.mean.unwrap();
+    assert_close(mean, RECOMPUTED_MEAN.map(|g| g * 0.9), 1e-9, "deg mean");
+}
+
+#[test]
+fn a_remount_event_segments_the_recommendation() {
+    let events = [Event {
+        day: date("2001-02-21"),
+        kind: EventKind::Remount,
+        note: "camera re-mounted after lens service".into(),
+        segments: true,
+    }];
+    let report = analyse(&paper_days(), &exclude_3_4_5(), &events, &StabilityOptions::default());
+    assert_eq!(report.segments.len(), 2);
+    assert_eq!(report.segments[1].from, Some(date("2001-02-21")));
+    assert_eq!(report.recommended.segment, 1);
+    let dates: Vec<NaiveDate> = report.recommended.days.clone();
+    assert_eq!(dates, vec![date("2001-02-21"), date("2001-02-24"), date("2001-03-12")]);
+    let omega = report.recommended.boresight.unwrap().omega.value;
+    assert!((omega - (0.4901 + 0.4870 + 0.4900) / 3.0).abs() < 1e-9);
+
+    // The history answers which calibration was recommended on a given date.
+    let history =
+        recommendation_history(&paper_days(), &exclude_3_4_5(), &events, &StabilityOptions::default());
+    let on = |d: &str| recommended_on(&history, date(d)).unwrap();
+    assert!(recommended_on(&history, date("2001-01-01")).is_none());
+    assert_eq!(on("2001-01-30").n, 1);
+    assert_eq!(on("2001-02-20").n, 2, "Jan 29 and Jan 31 (Feb 05-19 excluded)");
+    let before = on("2001-02-20").boresight.unwrap().omega.value;
+    assert!((before - (0.4851 + 0.4805) / 2.0).abs() < 1e-9);
+    assert_eq!(on("2001-02-21").segment, 1);
+    assert_eq!(on("2001-03-31").n, 3);
+}
+
+#[test]
+fn series_rows_and_unknown_parameters() {
+    let report = analyse(&paper_days(), &[], &[], &StabilityOptions::default());
+    let rows = series(&report, "boresight.kappa").unwrap();
+    assert_eq!(rows.len(), 8);
+    assert_eq!(rows[0].day, "2001-01-29T00:00:00Z");
+    assert!((rows[0].value + 0.1349).abs() < 1e-12);
+    assert!(rows[3].flagged && !rows[5].flagged);
+    let eo = series(&report, "eo_std_attitude.kappa").unwrap();
+    assert!((eo[4].value - 0.0439).abs() < 1e-12);
+    assert!(series(&report, "sigma0").unwrap().is_empty(), "imports carry no σ0");
+    let err = series(&report, "boresight.yaw").unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("boresight.yaw") && text.contains("boresight.kappa"), "{text}");
+}
+
+#[test]
+fn csv_has_one_row_per_day() {
+    let report = analyse(&paper_days(), &exclude_3_4_5(), &[], &StabilityOptions::default());
+    let csv = render_csv(&report);
+    let lines: Vec<&str> = csv.split("\r\n").filter(|l| !l.is_empty()).collect();
+    assert_eq!(lines.len(), 9);
+    assert!(lines[0].starts_with("day,flights,"));
+    let columns = lines[0].split(',').count();
+    let feb18: Vec<&str> = lines[4].split(',').collect();
+    assert_eq!(&feb18[..3], &["2001-02-18", "10+11", "0"]);
+    assert!((feb18[3].parse::<f64>().unwrap() - 0.4880).abs() < 1e-12, "{}", lines[4]);
+    assert!(lines[4].contains("gnss_ins_quality:eo_std_attitude.kappa"));
+    // The review reason contains no comma here; every row has the header's columns.
+    for line in &lines[1..] {
+        assert_eq!(line.split(',').count(), columns, "{line}");
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Change tests on synthetic series.
+
+fn synthetic(n: usize, noise_gon: f64, seed: u64, shift: impl Fn(usize) -> [f64; 3]) -> Vec<DayRecord> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let normal = Normal::new(0.0, noise_gon).unwrap();
+    let start = date("2020-01-01");
+    (0..n)
+        .map(|k| {
+            let s = shift(k);
+            let bore = [0.5, 0.06, -0.13].map(|v| v * GON);
+            DayRecord {
+                installation: "synthetic".into(),
+                day: start + Days::new(k as u64),
+                flight_id: Some(format!("f{k}")),
+                source: "dgcal".into(),
+                boresight_rad: std::array::from_fn(|i| {
+                    bore[i] + (s[i] + normal.sample(&mut rng)) * GON
+                }),
+                ..Default::default()
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn chi2_catches_a_shift_split_across_the_axes() {
+    // 20 reference days alternating ±s exactly on each angle, then one day shifted by 2.6 s
+    // on every axis: no single angle stands out, the triple does.
+    let s = 0.003;
+    let mut days = synthetic(21, 0.0, 1, |k| {
+        if k == 20 { [2.6 * s; 3] } else if k % 2 == 0 { [s, -s, s] } else { [-s, s, -s] }
+    });
+    // Keep the CUSUM quiet on the reference: alternating signs sum to zero.
+    days.truncate(21);
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    let last = report.days.last().unwrap();
+    let kinds: Vec<FlagKind> = last.flags.iter().map(|f| f.kind).collect();
+    assert!(kinds.contains(&FlagKind::ChangeTest), "{:#?}", last.flags);
+    assert!(!kinds.contains(&FlagKind::BoresightOutlier), "{:#?}", last.flags);
+    assert!(!kinds.contains(&FlagKind::Cusum), "{:#?}", last.flags);
+    // Each angle alone: |d|/sqrt(S(1 + 1/n)) below the two-sided 0.1 % normal quantile 3.29,
+    // while the χ²(3) statistic exceeds its 0.1 % quantile 16.27.
+    let n = last.change.reference_days as f64;
+    let per_angle = 2.6 * s / (s * (20.0f64 / 19.0).sqrt() * (1.0 + 1.0 / n).sqrt());
+    assert!(per_angle < 3.29, "{per_angle}");
+    let chi2 = last.change.chi2.unwrap();
+    assert!((chi2 - 3.0 * per_angle * per_angle).abs() < 1e-6, "{chi2}");
+    assert!(chi2 > last.change.chi2_threshold && (last.change.chi2_threshold - 16.266).abs() < 1e-2);
+    // The same day without the shift passes.
+    assert!(report.days[19].flags.is_empty());
+}
+
+#[test]
+fn cusum_detects_a_step_and_an_event_restarts_the_statistics() {
+    // A sensor jolted on day 40: κ steps by 1.5 × the day-to-day noise.
+    let noise = 0.003;
+    let days = synthetic(80, noise, 7, |k| if k >= 40 { [0.0, 0.0, 1.5 * noise] } else { [0.0; 3] });
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    let first_alarm = report
+        .days
+        .iter()
+        .position(|d| d.flags.iter().any(|f| f.kind == FlagKind::Cusum && f.parameter == "boresight.kappa"));
+    let first_alarm = first_alarm.expect("the step is detected");
+    assert!((40..55).contains(&first_alarm), "alarm on day {first_alarm}");
+    for d in &report.days[..40] {
+        assert!(d.flags.is_empty(), "{}: {:#?}", d.day, d.flags);
+    }
+    // The shifted days stay flagged, so the recommendation keeps the old calibration.
+    let kappa = report.recommended.boresight.unwrap().kappa.value;
+    assert!((kappa + 0.13).abs() < 2.0 * noise / 40f64.sqrt() + 0.3 * noise, "{kappa}");
+
+    // Posting the jolt as an event opens a new segment: no alarms after it, and the
+    // recommendation rests on the new level.
+    let events = [Event {
+        day: days[40].day,
+        kind: EventKind::HardLanding,
+        note: "hard landing, camera mount checked".into(),
+        segments: true,
+    }];
+    let report = analyse(&days, &[], &events, &StabilityOptions::default());
+    assert!(report.days[40..].iter().all(|d| d.flags.iter().all(|f| f.kind != FlagKind::Cusum)));
+    let kappa = report.recommended.boresight.unwrap().kappa.value;
+    assert!((kappa - (-0.13 + 1.5 * noise)).abs() < 4.0 * noise / 40f64.sqrt(), "{kappa}");
+}
+
+#[test]
+fn a_ten_year_report_is_cheap() {
+    let days = synthetic(3650, 0.003, 3, |_| [0.0; 3]);
+    let options = StabilityOptions::default();
+    let started = std::time::Instant::now();
+    let report = analyse(&days, &[], &[], &options);
+    let elapsed = started.elapsed();
+    assert_eq!(report.days.len(), 3650);
+    assert_eq!(report.rolling.len(), 3650);
+    // Generous for an unoptimised test build on a shared machine; the bench gives the figure.
+    assert!(elapsed.as_millis() < 500, "{elapsed:?}");
+    // A clean series raises few false alarms at α = 0.001.
+    let flagged = report.days.iter().filter(|d| !d.flags.is_empty()).count();
+    assert!(flagged < 40, "{flagged} of 3650 clean days flagged");
+}
