@@ -6,8 +6,9 @@
 //!   variances (the between-day scatter) and S/n the covariance of their mean (the long-term
 //!   calibration). A shift split across the three axes adds up here although no single angle
 //!   stands out.
-//! - **Two-sided CUSUM** per angle on zₜ = (xₜ − x̄_ref)/s, s the robust day-to-day scatter of the
-//!   segment (the moving-range scale, which steps and drifts do not inflate):
+//! - **Two-sided CUSUM** per angle on zₜ = (xₜ − x̄_ref)/(s·sqrt(1 + 1/n)), s the robust day-to-day
+//!   scatter of the segment (the moving-range scale, which steps and drifts do not inflate); these
+//!   recursive residuals are independent N(0, 1) on a stable series (self-starting CUSUM):
 //!   C⁺ₜ = max(0, C⁺ₜ₋₁ + zₜ − k), C⁻ₜ = max(0, C⁻ₜ₋₁ − zₜ − k), alarm above h.
 //!
 //! Days already flagged by the order-independent tests (bad GNSS/INS, σ0, …) and days excluded by
@@ -97,7 +98,9 @@ pub(crate) fn sequential(
                         if scale[axis] <= 0.0 {
                             continue;
                         }
-                        let z = d[axis] / scale[axis];
+                        // Recursive residuals have variance s²(1 + 1/n): standardised so they
+                        // are N(0, 1) whatever the reference size (a self-starting CUSUM).
+                        let z = d[axis] / (scale[axis] * (1.0 + 1.0 / reference.n() as f64).sqrt());
                         upper[axis] = f64::max(0.0, upper[axis] + z - options.cusum_k);
                         lower[axis] = f64::max(0.0, lower[axis] - z - options.cusum_k);
                         let sum = upper[axis].max(lower[axis]);

@@ -19,8 +19,8 @@ pub struct StabilityOptions {
     /// Only days in [from, to] are analysed (events before `from` still set the segments).
     pub from: Option<NaiveDate>,
     pub to: Option<NaiveDate>,
-    /// Error probability of each automatic test (default 0.001: with three angles and several
-    /// tests a day, a clean year raises about one false flag).
+    /// Error probability of each automatic test (default 0.001: on a stable installation the
+    /// outlier and χ² tests together raise about 1.5 false flags a year of daily flights).
     pub alpha: f64,
     /// Fewest days for the robust (median/MAD) tests; below, those tests are not run (default 5).
     pub min_days_robust: usize,
@@ -37,7 +37,9 @@ pub struct StabilityOptions {
     /// Fewest accepted earlier days of the segment before the change tests run (default 5).
     pub change_min_days: usize,
     /// CUSUM reference value k and decision interval h in units of the robust day-to-day scatter
-    /// (defaults 0.5 and 5: detects a 1σ step in about 10 days, in-control ARL ≈ 465 per side).
+    /// (defaults 0.5 and 7; Siegmund's approximation gives a two-sided in-control run length of
+    /// about 3500 days per angle, and a step of 1σ / 1.5σ / 2σ detected after about 14 / 8 / 5
+    /// days; h = 5, the textbook value, would raise a false alarm every ~160 days on three angles).
     pub cusum_k: f64,
     pub cusum_h: f64,
     /// Also recommend the mean vertical offset c0 of the accepted days (default false).
@@ -60,7 +62,7 @@ impl Default for StabilityOptions {
             correlation_limit: 0.9,
             change_min_days: 5,
             cusum_k: 0.5,
-            cusum_h: 5.0,
+            cusum_h: 7.0,
             recommend_vertical_offset: false,
         }
     }
