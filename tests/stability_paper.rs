@@ -15,8 +15,17 @@ const GON: f64 = std::f64::consts::PI / 200.0;
 
 /// The paper's eight days (values from /work/shared/seed/paper-tables.json): day, flights,
 /// table 2 (m), table 3 (gon), table 4 (gon), table 5 (m).
+type PaperDay = (
+    &'static str,
+    &'static str,
+    [f64; 3],
+    [f64; 3],
+    [f64; 3],
+    [f64; 3],
+);
+
 #[rustfmt::skip]
-const PAPER: [(&str, &str, [f64; 3], [f64; 3], [f64; 3], [f64; 3]); 8] = [
+const PAPER: [PaperDay; 8] = [
     ("2001-01-29", "1+2",   [0.183, 0.233, 0.148], [0.0079, 0.0053, 0.0086], [0.4851, 0.0702, -0.1349], [0.174, 0.091, 0.536]),
     ("2001-01-31", "5+6",   [0.151, 0.357, 0.077], [0.0066, 0.0079, 0.0053], [0.4805, 0.0656, -0.1278], [0.211, 0.066, 0.575]),
     ("2001-02-05", "8+9",   [0.274, 0.252, 0.103], [0.0021, 0.0066, 0.0109], [0.4882, 0.0607, -0.1124], [0.194, 0.112, 0.385]),
@@ -72,7 +81,12 @@ fn exclude_3_4_5() -> Vec<Review> {
 #[track_caller]
 fn assert_close(got: [f64; 3], want: [f64; 3], tol: f64, what: &str) {
     for i in 0..3 {
-        assert!((got[i] - want[i]).abs() <= tol, "{what}[{i}]: got {}, want {} ± {tol}", got[i], want[i]);
+        assert!(
+            (got[i] - want[i]).abs() <= tol,
+            "{what}[{i}]: got {}, want {} ± {tol}",
+            got[i],
+            want[i]
+        );
     }
 }
 
@@ -87,24 +101,58 @@ fn table_4_mean_and_population_std() {
     let all = &report.summary.all;
     assert_eq!(all.n, 8);
     assert_close(all.mean.unwrap(), RECOMPUTED_MEAN, 1e-6, "mean");
-    assert_close(all.std_population.unwrap(), RECOMPUTED_STD, 1e-6, "std_population");
+    assert_close(
+        all.std_population.unwrap(),
+        RECOMPUTED_STD,
+        1e-6,
+        "std_population",
+    );
     // As printed in table 4 (the paper rounds from unrounded per-day values: φ prints 0.0049).
-    assert_close(all.mean.unwrap(), [0.4859, 0.0628, -0.1294], 5e-5 + 1e-9, "printed mean");
-    assert_close(all.std_population.unwrap(), [0.0041, 0.0049, 0.0088], 1e-4, "printed std");
+    assert_close(
+        all.mean.unwrap(),
+        [0.4859, 0.0628, -0.1294],
+        5e-5 + 1e-9,
+        "printed mean",
+    );
+    assert_close(
+        all.std_population.unwrap(),
+        [0.0041, 0.0049, 0.0088],
+        1e-4,
+        "printed std",
+    );
     // The sample STD is the population STD times sqrt(n / (n − 1)).
     let ratio = (8.0f64 / 7.0).sqrt();
-    assert_close(all.std_sample.unwrap(), RECOMPUTED_STD.map(|s| s * ratio), 1e-6, "std_sample");
+    assert_close(
+        all.std_sample.unwrap(),
+        RECOMPUTED_STD.map(|s| s * ratio),
+        1e-6,
+        "std_sample",
+    );
     // Table 5's mean row.
     // The paper prints 0.106 for Y where the eight values give 0.106875.
-    assert_close(report.dg_forecast_summary.mean_rms_m.unwrap(), [0.134, 0.106, 0.426], 1e-3, "dg");
+    assert_close(
+        report.dg_forecast_summary.mean_rms_m.unwrap(),
+        [0.134, 0.106, 0.426],
+        1e-3,
+        "dg",
+    );
     assert_eq!(report.dg_forecast.len(), 8);
 }
 
 #[test]
 fn excluding_days_3_to_5_by_review_reproduces_the_paper() {
-    let report = analyse(&paper_days(), &exclude_3_4_5(), &[], &StabilityOptions::default());
+    let report = analyse(
+        &paper_days(),
+        &exclude_3_4_5(),
+        &[],
+        &StabilityOptions::default(),
+    );
     let accepted = &report.summary.accepted;
-    assert_eq!(accepted.n, 5, "only days 3-5 are left out: {:#?}", report.days);
+    assert_eq!(
+        accepted.n, 5,
+        "only days 3-5 are left out: {:#?}",
+        report.days
+    );
     let std = accepted.std_population.unwrap();
     assert_close(std, RECOMPUTED_STD_WITHOUT_3_4_5, 1e-6, "std without 3-5");
     assert_close(std, [0.0036, 0.0055, 0.0030], 5e-5, "rounded");
@@ -132,13 +180,24 @@ fn feb_18_and_19_are_flagged_for_gnss_ins_kappa_and_feb_21_is_clean() {
             .iter()
             .find(|f| f.kind == FlagKind::GnssInsQuality && f.parameter == "eo_std_attitude.kappa")
             .unwrap_or_else(|| panic!("{d} not flagged for κ: {flags:#?}"));
-        assert!((kappa.statistic - ratio).abs() < 0.05, "{d}: ratio {}", kappa.statistic);
+        assert!(
+            (kappa.statistic - ratio).abs() < 0.05,
+            "{d}: ratio {}",
+            kappa.statistic
+        );
         assert!(kappa.threshold < kappa.statistic);
         assert!(kappa.message.contains("0.0081 gon"), "{}", kappa.message);
-        assert!(day(&report, d).excluded, "flagged and not reviewed: excluded");
+        assert!(
+            day(&report, d).excluded,
+            "flagged and not reviewed: excluded"
+        );
     }
     let feb21 = day(&report, "2001-02-21");
-    assert!(feb21.flags.is_empty(), "Feb 21 carries flags: {:#?}", feb21.flags);
+    assert!(
+        feb21.flags.is_empty(),
+        "Feb 21 carries flags: {:#?}",
+        feb21.flags
+    );
     assert!(!feb21.excluded);
     // No other quality flag: the remaining STDs are within the typical scatter.
     for d in &report.days {
@@ -189,7 +248,10 @@ fn the_latest_review_wins_and_the_history_is_counted() {
         at: at("2001-03-21T09:00:00Z"),
     });
     // An older review arriving last does not override the newer one.
-    reviews.push(Review { at: at("2001-03-01T00:00:00Z"), ..reviews[1].clone() });
+    reviews.push(Review {
+        at: at("2001-03-01T00:00:00Z"),
+        ..reviews[1].clone()
+    });
     reviews[1].excluded = false;
     let report = analyse(&paper_days(), &reviews, &[], &StabilityOptions::default());
     let feb05 = day(&report, "2001-02-05");
@@ -197,13 +259,19 @@ fn the_latest_review_wins_and_the_history_is_counted() {
     assert_eq!(feb05.review.as_ref().unwrap().count, 2);
     assert_eq!(feb05.review.as_ref().unwrap().reviewer, "jkremer");
     let feb18 = day(&report, "2001-02-18");
-    assert!(!feb18.excluded, "the review of 03-20 (accept) is newer than the one of 03-01");
+    assert!(
+        !feb18.excluded,
+        "the review of 03-20 (accept) is newer than the one of 03-01"
+    );
     assert_eq!(report.summary.accepted.n, 7);
 }
 
 #[test]
 fn output_unit_follows_the_options() {
-    let options = StabilityOptions { angle_unit: AngleUnit::Deg, ..Default::default() };
+    let options = StabilityOptions {
+        angle_unit: AngleUnit::Deg,
+        ..Default::default()
+    };
     let report = analyse(&paper_days(), &[], &[], &options);
     assert_eq!(report.angle_unit, "deg");
     let mean = report.summary.all.mean.unwrap();
@@ -218,22 +286,38 @@ fn a_remount_event_segments_the_recommendation() {
         note: "camera re-mounted after lens service".into(),
         segments: true,
     }];
-    let report = analyse(&paper_days(), &exclude_3_4_5(), &events, &StabilityOptions::default());
+    let report = analyse(
+        &paper_days(),
+        &exclude_3_4_5(),
+        &events,
+        &StabilityOptions::default(),
+    );
     assert_eq!(report.segments.len(), 2);
     assert_eq!(report.segments[1].from, Some(date("2001-02-21")));
     assert_eq!(report.recommended.segment, 1);
     let dates: Vec<NaiveDate> = report.recommended.days.clone();
-    assert_eq!(dates, vec![date("2001-02-21"), date("2001-02-24"), date("2001-03-12")]);
+    assert_eq!(
+        dates,
+        vec![date("2001-02-21"), date("2001-02-24"), date("2001-03-12")]
+    );
     let omega = report.recommended.boresight.unwrap().omega.value;
     assert!((omega - (0.4901 + 0.4870 + 0.4900) / 3.0).abs() < 1e-9);
 
     // The history answers which calibration was recommended on a given date.
-    let history =
-        recommendation_history(&paper_days(), &exclude_3_4_5(), &events, &StabilityOptions::default());
+    let history = recommendation_history(
+        &paper_days(),
+        &exclude_3_4_5(),
+        &events,
+        &StabilityOptions::default(),
+    );
     let on = |d: &str| recommended_on(&history, date(d)).unwrap();
     assert!(recommended_on(&history, date("2001-01-01")).is_none());
     assert_eq!(on("2001-01-30").n, 1);
-    assert_eq!(on("2001-02-20").n, 2, "Jan 29 and Jan 31 (Feb 05-19 excluded)");
+    assert_eq!(
+        on("2001-02-20").n,
+        2,
+        "Jan 29 and Jan 31 (Feb 05-19 excluded)"
+    );
     let before = on("2001-02-20").boresight.unwrap().omega.value;
     assert!((before - (0.4851 + 0.4805) / 2.0).abs() < 1e-9);
     assert_eq!(on("2001-02-21").segment, 1);
@@ -250,26 +334,46 @@ fn series_rows_and_unknown_parameters() {
     assert!(rows[3].flagged && !rows[5].flagged);
     let eo = series(&report, "eo_std_attitude.kappa").unwrap();
     assert!((eo[4].value - 0.0439).abs() < 1e-12);
-    assert!(series(&report, "sigma0").unwrap().is_empty(), "imports carry no σ0");
+    assert!(
+        series(&report, "sigma0").unwrap().is_empty(),
+        "imports carry no σ0"
+    );
     let err = series(&report, "boresight.yaw").unwrap_err();
     let text = err.to_string();
-    assert!(text.contains("boresight.yaw") && text.contains("boresight.kappa"), "{text}");
+    assert!(
+        text.contains("boresight.yaw") && text.contains("boresight.kappa"),
+        "{text}"
+    );
 }
 
 #[test]
 fn csv_has_one_row_per_day() {
-    let report = analyse(&paper_days(), &exclude_3_4_5(), &[], &StabilityOptions::default());
+    let report = analyse(
+        &paper_days(),
+        &exclude_3_4_5(),
+        &[],
+        &StabilityOptions::default(),
+    );
     let csv = render_csv(&report);
     let lines: Vec<&str> = csv.split("\r\n").filter(|l| !l.is_empty()).collect();
     assert_eq!(lines.len(), 9);
     assert!(lines[0].starts_with("day,flights,"));
     let columns = split_csv(lines[0]).len();
     let feb18 = split_csv(lines[4]);
-    assert_eq!(&feb18[..3], &["2001-02-18".to_string(), "10+11".into(), "0".into()]);
-    assert!((feb18[3].parse::<f64>().unwrap() - 0.4880).abs() < 1e-12, "{}", lines[4]);
+    assert_eq!(
+        &feb18[..3],
+        &["2001-02-18".to_string(), "10+11".into(), "0".into()]
+    );
+    assert!(
+        (feb18[3].parse::<f64>().unwrap() - 0.4880).abs() < 1e-12,
+        "{}",
+        lines[4]
+    );
     assert!(lines[4].contains("gnss_ins_quality:eo_std_attitude.kappa"));
     // The review reason holds a comma: quoted, so every row still has the header's columns.
-    assert!(lines[3].ends_with(",\"GNSS/INS attitude κ worse than 0.01 gon (paper, section 4.2)\""));
+    assert!(
+        lines[3].ends_with(",\"GNSS/INS attitude κ worse than 0.01 gon (paper, section 4.2)\"")
+    );
     for line in &lines[1..] {
         assert_eq!(split_csv(line).len(), columns, "{line}");
     }
@@ -297,7 +401,12 @@ fn split_csv(line: &str) -> Vec<String> {
 // ---------------------------------------------------------------------------------------------
 // Change tests on synthetic series.
 
-fn synthetic(n: usize, noise_gon: f64, seed: u64, shift: impl Fn(usize) -> [f64; 3]) -> Vec<DayRecord> {
+fn synthetic(
+    n: usize,
+    noise_gon: f64,
+    seed: u64,
+    shift: impl Fn(usize) -> [f64; 3],
+) -> Vec<DayRecord> {
     let mut rng = StdRng::seed_from_u64(seed);
     let normal = Normal::new(0.0, noise_gon).unwrap();
     let start = date("2020-01-01");
@@ -325,7 +434,13 @@ fn chi2_catches_a_shift_split_across_the_axes() {
     // on every axis: no single angle stands out, the triple does.
     let s = 0.003;
     let mut days = synthetic(21, 0.0, 1, |k| {
-        if k == 20 { [2.6 * s; 3] } else if k % 2 == 0 { [s, -s, s] } else { [-s, s, -s] }
+        if k == 20 {
+            [2.6 * s; 3]
+        } else if k % 2 == 0 {
+            [s, -s, s]
+        } else {
+            [-s, s, -s]
+        }
     });
     // Keep the CUSUM quiet on the reference: alternating signs sum to zero.
     days.truncate(21);
@@ -333,7 +448,11 @@ fn chi2_catches_a_shift_split_across_the_axes() {
     let last = report.days.last().unwrap();
     let kinds: Vec<FlagKind> = last.flags.iter().map(|f| f.kind).collect();
     assert!(kinds.contains(&FlagKind::ChangeTest), "{:#?}", last.flags);
-    assert!(!kinds.contains(&FlagKind::BoresightOutlier), "{:#?}", last.flags);
+    assert!(
+        !kinds.contains(&FlagKind::BoresightOutlier),
+        "{:#?}",
+        last.flags
+    );
     assert!(!kinds.contains(&FlagKind::Cusum), "{:#?}", last.flags);
     // Each angle alone: |d|/sqrt(S(1 + 1/n)) below the two-sided 0.1 % normal quantile 3.29,
     // while the χ²(3) statistic exceeds its 0.1 % quantile 16.27.
@@ -342,7 +461,9 @@ fn chi2_catches_a_shift_split_across_the_axes() {
     assert!(per_angle < 3.29, "{per_angle}");
     let chi2 = last.change.chi2.unwrap();
     assert!((chi2 - 3.0 * per_angle * per_angle).abs() < 1e-6, "{chi2}");
-    assert!(chi2 > last.change.chi2_threshold && (last.change.chi2_threshold - 16.266).abs() < 1e-2);
+    assert!(
+        chi2 > last.change.chi2_threshold && (last.change.chi2_threshold - 16.266).abs() < 1e-2
+    );
     // The same day without the shift passes.
     assert!(report.days[19].flags.is_empty());
 }
@@ -351,20 +472,33 @@ fn chi2_catches_a_shift_split_across_the_axes() {
 fn cusum_detects_a_step_and_an_event_restarts_the_statistics() {
     // A sensor jolted on day 40: κ steps by 1.5 × the day-to-day noise.
     let noise = 0.003;
-    let days = synthetic(80, noise, 7, |k| if k >= 40 { [0.0, 0.0, 1.5 * noise] } else { [0.0; 3] });
+    let days = synthetic(80, noise, 7, |k| {
+        if k >= 40 {
+            [0.0, 0.0, 1.5 * noise]
+        } else {
+            [0.0; 3]
+        }
+    });
     let report = analyse(&days, &[], &[], &StabilityOptions::default());
-    let first_alarm = report
-        .days
-        .iter()
-        .position(|d| d.flags.iter().any(|f| f.kind == FlagKind::Cusum && f.parameter == "boresight.kappa"));
+    let first_alarm = report.days.iter().position(|d| {
+        d.flags
+            .iter()
+            .any(|f| f.kind == FlagKind::Cusum && f.parameter == "boresight.kappa")
+    });
     let first_alarm = first_alarm.expect("the step is detected");
-    assert!((40..55).contains(&first_alarm), "alarm on day {first_alarm}");
+    assert!(
+        (40..55).contains(&first_alarm),
+        "alarm on day {first_alarm}"
+    );
     for d in &report.days[..40] {
         assert!(d.flags.is_empty(), "{}: {:#?}", d.day, d.flags);
     }
     // The shifted days stay flagged, so the recommendation keeps the old calibration.
     let kappa = report.recommended.boresight.unwrap().kappa.value;
-    assert!((kappa + 0.13).abs() < 2.0 * noise / 40f64.sqrt() + 0.3 * noise, "{kappa}");
+    assert!(
+        (kappa + 0.13).abs() < 2.0 * noise / 40f64.sqrt() + 0.3 * noise,
+        "{kappa}"
+    );
 
     // Posting the jolt as an event opens a new segment: no alarms after it, and the
     // recommendation rests on the new level.
@@ -375,9 +509,16 @@ fn cusum_detects_a_step_and_an_event_restarts_the_statistics() {
         segments: true,
     }];
     let report = analyse(&days, &[], &events, &StabilityOptions::default());
-    assert!(report.days[40..].iter().all(|d| d.flags.iter().all(|f| f.kind != FlagKind::Cusum)));
+    assert!(
+        report.days[40..]
+            .iter()
+            .all(|d| d.flags.iter().all(|f| f.kind != FlagKind::Cusum))
+    );
     let kappa = report.recommended.boresight.unwrap().kappa.value;
-    assert!((kappa - (-0.13 + 1.5 * noise)).abs() < 4.0 * noise / 40f64.sqrt(), "{kappa}");
+    assert!(
+        (kappa - (-0.13 + 1.5 * noise)).abs() < 4.0 * noise / 40f64.sqrt(),
+        "{kappa}"
+    );
 }
 
 #[test]
@@ -397,5 +538,268 @@ fn a_ten_year_report_is_cheap() {
     for f in report.days.iter().flat_map(|d| &d.flags) {
         *kinds.entry(format!("{:?}", f.kind)).or_insert(0) += 1;
     }
-    assert!(flagged < 40, "{flagged} of 3650 clean days flagged: {kinds:?}");
+    assert!(
+        flagged < 40,
+        "{flagged} of 3650 clean days flagged: {kinds:?}"
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// The other flags, combination of flights, filters.
+
+fn with(k: usize, f: impl FnOnce(&mut DayRecord)) -> Vec<DayRecord> {
+    let mut days = paper_days();
+    f(&mut days[k]);
+    days
+}
+
+fn kinds_of(report: &StabilityReport, d: &str) -> Vec<(FlagKind, String)> {
+    day(report, d)
+        .flags
+        .iter()
+        .map(|f| (f.kind, f.parameter.clone()))
+        .collect()
+}
+
+#[test]
+fn strip_dependent_heading_jump_is_flagged() {
+    use dgcal::stability::StripOffset;
+    let strips = |w: f64| {
+        vec![
+            StripOffset {
+                strip: "10".into(),
+                w0_rad: w * GON,
+                sigma_rad: 0.001 * GON,
+            },
+            StripOffset {
+                strip: "11".into(),
+                w0_rad: -w * GON,
+                sigma_rad: 0.001 * GON,
+            },
+        ]
+    };
+    let days = with(5, |d| d.strip_heading_offsets = strips(0.008));
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    let flag = day(&report, "2001-02-21")
+        .flags
+        .iter()
+        .find(|f| f.kind == FlagKind::StripAttitudeJump);
+    let flag = flag.expect("jump flagged");
+    assert!((flag.statistic - 8.0).abs() < 1e-9);
+    assert!(
+        (flag.threshold - 3.48).abs() < 0.01,
+        "Bonferroni over two strips: {}",
+        flag.threshold
+    );
+    assert!(
+        flag.message.contains("0.0160 gon") && flag.message.contains("strip 10"),
+        "{}",
+        flag.message
+    );
+    let days = with(5, |d| d.strip_heading_offsets = strips(0.001));
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    assert!(day(&report, "2001-02-21").flags.is_empty());
+}
+
+#[test]
+fn failed_sigma0_test_is_flagged_with_its_evidence() {
+    use dgcal::stability::Sigma0Check;
+    let check = |passed| Sigma0Check {
+        sigma0: 1.6,
+        passed,
+        statistic: 512.0,
+        threshold: 398.0,
+    };
+    let report = analyse(
+        &with(5, |d| d.sigma0 = Some(check(false))),
+        &[],
+        &[],
+        &Default::default(),
+    );
+    assert_eq!(
+        kinds_of(&report, "2001-02-21"),
+        vec![(FlagKind::Sigma0Test, "sigma0".into())]
+    );
+    let f = &day(&report, "2001-02-21").flags[0];
+    assert_eq!((f.statistic, f.threshold), (512.0, 398.0));
+    let report = analyse(
+        &with(5, |d| d.sigma0 = Some(check(true))),
+        &[],
+        &[],
+        &Default::default(),
+    );
+    assert!(day(&report, "2001-02-21").flags.is_empty());
+    assert_eq!(day(&report, "2001-02-21").sigma0, Some(1.6));
+}
+
+#[test]
+fn a_significant_offset_unlike_the_other_days_is_flagged() {
+    use dgcal::stability::TestedValue;
+    let c0 = [0.21, 0.25, 0.18, 0.30, 0.22, 0.27, 0.19, 0.24];
+    let make = |odd: TestedValue| {
+        let mut days = paper_days();
+        for (k, d) in days.iter_mut().enumerate() {
+            d.position_offset[2] = Some(TestedValue {
+                value: c0[k],
+                sigma: 0.02,
+                significant: true,
+            });
+        }
+        days[6].position_offset[2] = Some(odd);
+        days
+    };
+    let odd = TestedValue {
+        value: 0.9,
+        sigma: 0.02,
+        significant: true,
+    };
+    let report = analyse(&make(odd), &[], &[], &Default::default());
+    assert_eq!(
+        kinds_of(&report, "2001-02-24"),
+        vec![(FlagKind::PositionOffset, "offset.c0".into())]
+    );
+    assert!(kinds_of(&report, "2001-03-12").is_empty());
+    // The same value, not significant on its day (σ large): no flag.
+    let report = analyse(
+        &make(TestedValue {
+            significant: false,
+            sigma: 0.6,
+            ..odd
+        }),
+        &[],
+        &[],
+        &Default::default(),
+    );
+    assert!(kinds_of(&report, "2001-02-24").is_empty());
+}
+
+#[test]
+fn unresolvable_parameters_stay_out_of_the_long_term_statistics() {
+    use dgcal::stability::{Correlation, TestedValue};
+    let mut days = paper_days();
+    for d in days.iter_mut() {
+        d.position_offset[2] = Some(TestedValue {
+            value: 0.25,
+            sigma: 0.02,
+            significant: true,
+        });
+    }
+    // Feb 21: focal length against the vertical offset, ρ = 0.97; its c0 is meaningless.
+    days[5].position_offset[2] = Some(TestedValue {
+        value: 1.5,
+        sigma: 0.3,
+        significant: true,
+    });
+    days[5].high_correlations = vec![Correlation {
+        a: "brown.dc".into(),
+        b: "c0".into(),
+        rho: 0.97,
+    }];
+    // Mar 12: κ against the strip heading offsets, ρ = −0.95: its boresight is not resolvable.
+    days[7].high_correlations = vec![Correlation {
+        a: "kappa".into(),
+        b: "w0".into(),
+        rho: -0.95,
+    }];
+    let options = StabilityOptions {
+        recommend_vertical_offset: true,
+        ..Default::default()
+    };
+    let report = analyse(&days, &exclude_3_4_5(), &[], &options);
+    let feb21 = day(&report, "2001-02-21");
+    assert_eq!(
+        feb21.unresolved,
+        vec!["brown.dc".to_string(), "offset.c0".into()]
+    );
+    assert!(
+        feb21.flags.is_empty() && !feb21.excluded,
+        "the boresight is still fine"
+    );
+    let mar12 = day(&report, "2001-03-12");
+    assert_eq!(
+        kinds_of(&report, "2001-03-12"),
+        vec![(FlagKind::Unresolvable, "boresight.kappa".into())]
+    );
+    assert!(mar12.excluded);
+    let offset = report.recommended.vertical_offset_m.unwrap();
+    assert_eq!(
+        offset.n, 3,
+        "Jan 29, Jan 31, Feb 24: Feb 21's c0 is unresolved, Mar 12 excluded"
+    );
+    assert!((offset.value - 0.25).abs() < 1e-12);
+}
+
+#[test]
+fn eo_std_against_the_a_priori_precision() {
+    let options = StabilityOptions {
+        apriori_eo_attitude_rad: Some([0.005 * GON; 3]),
+        ..Default::default()
+    };
+    let set = |d: &mut DayRecord, kappa: f64| {
+        d.eo_dof = Some(13);
+        d.eo_std_attitude_rad = Some([0.004 * GON, 0.004 * GON, kappa * GON]);
+    };
+    let report = analyse(&with(5, |d| set(d, 0.0109)), &[], &[], &options);
+    let flag = day(&report, "2001-02-21")
+        .flags
+        .iter()
+        .find(|f| f.statistic > 50.0)
+        .cloned();
+    let flag = flag.expect("χ² flag");
+    assert_eq!(
+        (flag.kind, flag.parameter.as_str()),
+        (FlagKind::GnssInsQuality, "eo_std_attitude.kappa")
+    );
+    assert!((flag.statistic - 13.0 * (0.0109f64 / 0.005).powi(2)).abs() < 1e-9);
+    assert!(
+        (flag.threshold - 34.528).abs() < 1e-2,
+        "χ²(13) at 0.999: {}",
+        flag.threshold
+    );
+    let report = analyse(&with(5, |d| set(d, 0.006)), &[], &[], &options);
+    assert!(day(&report, "2001-02-21").flags.is_empty());
+}
+
+#[test]
+fn flights_of_one_day_are_combined_by_inverse_variance() {
+    let mut days = paper_days();
+    let second = DayRecord {
+        flight_id: Some("14b".into()),
+        boresight_rad: [0.4961 * GON, 0.0563 * GON, -0.1289 * GON],
+        boresight_sigma_rad: Some([0.002 * GON; 3]),
+        ..days[5].clone()
+    };
+    days[5].boresight_sigma_rad = Some([0.001 * GON; 3]);
+    days.push(second);
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    let feb21 = day(&report, "2001-02-21");
+    assert_eq!(feb21.flights, vec!["14+15".to_string(), "14b".into()]);
+    // Weights 1/σ²: 4 : 1.
+    let omega = feb21.boresight.omega;
+    assert!(
+        (omega.value - (4.0 * 0.4901 + 0.4961) / 5.0).abs() < 1e-12,
+        "{}",
+        omega.value
+    );
+    assert!((omega.sigma.unwrap() - (1.0f64 / (1e6 + 0.25e6)).sqrt()).abs() < 1e-12);
+    // Without σ on one flight: the plain mean, no σ.
+    days[5].boresight_sigma_rad = None;
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    let omega = day(&report, "2001-02-21").boresight.omega;
+    assert!((omega.value - (0.4901 + 0.4961) / 2.0).abs() < 1e-12 && omega.sigma.is_none());
+    assert_eq!(report.summary.all.n, 8, "days, not flights");
+}
+
+#[test]
+fn from_and_to_restrict_the_days() {
+    let options = StabilityOptions {
+        from: Some(date("2001-02-01")),
+        to: Some(date("2001-02-28")),
+        ..Default::default()
+    };
+    let report = analyse(&paper_days(), &[], &[], &options);
+    let days: Vec<NaiveDate> = report.days.iter().map(|d| d.day).collect();
+    assert_eq!(days.len(), 5);
+    assert_eq!((days[0], days[4]), (date("2001-02-05"), date("2001-02-24")));
+    assert_eq!(report.installation, "rmk-top30");
 }

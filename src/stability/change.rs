@@ -62,13 +62,16 @@ pub(crate) fn sequential(
     options: &StabilityOptions,
 ) -> Sequential {
     let n = days.len();
-    let chi2_threshold = ChiSquared::new(3.0).map_or(f64::INFINITY, |c| c.inverse_cdf(1.0 - options.alpha));
+    let chi2_threshold =
+        ChiSquared::new(3.0).map_or(f64::INFINITY, |c| c.inverse_cdf(1.0 - options.alpha));
     let mut flags: Vec<Vec<Flag>> = static_flags.to_vec();
     let mut excluded = vec![false; n];
     let mut change = Vec::with_capacity(n);
     let mut start = 0;
     while start < n {
-        let end = (start..n).find(|&k| segment[k] != segment[start]).unwrap_or(n);
+        let end = (start..n)
+            .find(|&k| segment[k] != segment[start])
+            .unwrap_or(n);
         let clean = |i: usize| decisions[i] != Some(true) && static_flags[i].is_empty();
         let scale = segment_scale(days, (start..end).filter(|&i| clean(i)));
         let mut reference = Moments3::new(days[start].boresight);
@@ -105,7 +108,12 @@ pub(crate) fn sequential(
                         lower[axis] = f64::max(0.0, lower[axis] - z - options.cusum_k);
                         let sum = upper[axis].max(lower[axis]);
                         if sum > options.cusum_h {
-                            flags[i].push(cusum_flag(axis, sum, upper[axis] > lower[axis], options));
+                            flags[i].push(cusum_flag(
+                                axis,
+                                sum,
+                                upper[axis] > lower[axis],
+                                options,
+                            ));
                         }
                     }
                     stats.cusum_upper = upper;
@@ -132,7 +140,11 @@ pub(crate) fn sequential(
         }
         start = end;
     }
-    Sequential { flags, excluded, change }
+    Sequential {
+        flags,
+        excluded,
+        change,
+    }
 }
 
 fn segment_scale(days: &[CombinedDay], clean: impl Iterator<Item = usize>) -> Option<[f64; 3]> {
@@ -157,7 +169,13 @@ fn congruence(day: &CombinedDay, d: &Vector3<f64>, var: &[f64; 3], n: usize) -> 
     t.is_finite().then_some(t)
 }
 
-fn change_flag(t: f64, threshold: f64, d: &Vector3<f64>, n: usize, options: &StabilityOptions) -> Flag {
+fn change_flag(
+    t: f64,
+    threshold: f64,
+    d: &Vector3<f64>,
+    n: usize,
+    options: &StabilityOptions,
+) -> Flag {
     let unit = options.angle_unit;
     Flag {
         kind: FlagKind::ChangeTest,

@@ -47,13 +47,23 @@ pub struct CombinedDay {
 pub fn combine_days(records: &[&DayRecord]) -> Vec<CombinedDay> {
     let mut unique: BTreeMap<(NaiveDate, &str, &str), &DayRecord> = BTreeMap::new();
     for r in records {
-        unique.insert((r.day, r.source.as_str(), r.flight_id.as_deref().unwrap_or("")), r);
+        unique.insert(
+            (
+                r.day,
+                r.source.as_str(),
+                r.flight_id.as_deref().unwrap_or(""),
+            ),
+            r,
+        );
     }
     let mut by_day: BTreeMap<NaiveDate, Vec<&DayRecord>> = BTreeMap::new();
     for ((day, _, _), r) in unique {
         by_day.entry(day).or_default().push(r);
     }
-    by_day.into_iter().map(|(day, flights)| combine(day, &flights)).collect()
+    by_day
+        .into_iter()
+        .map(|(day, flights)| combine(day, &flights))
+        .collect()
 }
 
 fn flight_name(r: &DayRecord) -> String {
@@ -94,7 +104,10 @@ fn combine(day: NaiveDate, flights: &[&DayRecord]) -> CombinedDay {
         position_offset: std::array::from_fn(|axis| {
             combine_tested(flights.iter().filter_map(|r| r.position_offset[axis]))
         }),
-        correlations: flights.iter().flat_map(|r| r.high_correlations.iter().cloned()).collect(),
+        correlations: flights
+            .iter()
+            .flat_map(|r| r.high_correlations.iter().cloned())
+            .collect(),
         check_rms_dg_m: pooled(flights.iter().map(|r| r.check_rms_dg_m)),
         check_rms_integrated_m: pooled(flights.iter().map(|r| r.check_rms_integrated_m)),
         dg_forecast_rms_m: pooled(flights.iter().map(|r| r.dg_forecast_rms_m)),
@@ -110,10 +123,15 @@ fn combine_boresight(flights: &[&DayRecord]) -> CombinedBoresight {
         .map(|r| {
             r.boresight_covariance_rad2
                 .map(|c| Matrix3::from_fn(|i, j| c[i][j]))
-                .or_else(|| r.boresight_sigma_rad.map(|s| Matrix3::from_diagonal(&Vector3::from(s).map(|v| v * v))))
+                .or_else(|| {
+                    r.boresight_sigma_rad
+                        .map(|s| Matrix3::from_diagonal(&Vector3::from(s).map(|v| v * v)))
+                })
         })
         .collect();
-    let full = flights.iter().all(|r| r.boresight_covariance_rad2.is_some());
+    let full = flights
+        .iter()
+        .all(|r| r.boresight_covariance_rad2.is_some());
     if let Some(covs) = covariances {
         // Weight matrices; a singular covariance falls through to the plain mean.
         let weights: Option<Vec<Matrix3<f64>>> = covs.iter().map(|c| c.try_inverse()).collect();
@@ -161,7 +179,11 @@ fn combine_sigma0(flights: &[&DayRecord]) -> Option<Sigma0Check> {
             ra.total_cmp(&rb)
         })
         .copied()?;
-    Some(Sigma0Check { sigma0, passed: checks.iter().all(|c| c.passed), ..worst })
+    Some(Sigma0Check {
+        sigma0,
+        passed: checks.iter().all(|c| c.passed),
+        ..worst
+    })
 }
 
 fn combine_tested(values: impl Iterator<Item = TestedValue>) -> Option<TestedValue> {
@@ -179,7 +201,12 @@ fn combine_tested(values: impl Iterator<Item = TestedValue>) -> Option<TestedVal
             significant: values.iter().any(|v| v.significant),
         });
     }
-    let value = values.iter().zip(&weights).map(|(v, w)| v.value * w).sum::<f64>() / total;
+    let value = values
+        .iter()
+        .zip(&weights)
+        .map(|(v, w)| v.value * w)
+        .sum::<f64>()
+        / total;
     Some(TestedValue {
         value,
         sigma: total.sqrt().recip(),

@@ -66,7 +66,10 @@ pub fn render_csv(report: &StabilityReport) -> String {
             .collect();
         field(&mut out, &kinds.join(";"));
         out.push(',');
-        field(&mut out, day.review.as_ref().map_or("", |r| r.reason.as_str()));
+        field(
+            &mut out,
+            day.review.as_ref().map_or("", |r| r.reason.as_str()),
+        );
         out.push_str("\r\n");
     }
     out

@@ -190,10 +190,19 @@ impl DayRecord {
             flight_id: Some(result.flight_id.clone()),
             source: "dgcal".to_string(),
             angle_unit: unit,
-            boresight_rad: [boresight.omega.value, boresight.phi.value, boresight.kappa.value]
-                .map(|v| v * k),
+            boresight_rad: [
+                boresight.omega.value,
+                boresight.phi.value,
+                boresight.kappa.value,
+            ]
+            .map(|v| v * k),
             boresight_sigma_rad: Some(
-                [boresight.omega.sigma, boresight.phi.sigma, boresight.kappa.sigma].map(|s| s * k),
+                [
+                    boresight.omega.sigma,
+                    boresight.phi.sigma,
+                    boresight.kappa.sigma,
+                ]
+                .map(|s| s * k),
             ),
             boresight_covariance_rad2: None,
             eo_std_position_m: block.and_then(|b| b.position_std_m),

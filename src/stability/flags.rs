@@ -87,8 +87,10 @@ pub(crate) fn static_flags(
     options: &StabilityOptions,
 ) -> StaticFlags {
     let mut flags: Vec<Vec<Flag>> = vec![Vec::new(); days.len()];
-    let unresolved: Vec<Vec<String>> =
-        days.iter().map(|d| unresolved_parameters(d, options.correlation_limit)).collect();
+    let unresolved: Vec<Vec<String>> = days
+        .iter()
+        .map(|d| unresolved_parameters(d, options.correlation_limit))
+        .collect();
     gnss_ins_quality(days, options, &mut flags);
     for (day, out) in days.iter().zip(flags.iter_mut()) {
         strip_attitude_jump(day, options, out);
@@ -114,7 +116,14 @@ pub(crate) fn static_flags(
     for s in 0..n_segments {
         let members: Vec<usize> = (0..days.len()).filter(|&i| segment[i] == s).collect();
         boresight_outliers(days, &members, review_excluded, options, &mut flags);
-        position_offsets(days, &members, review_excluded, &unresolved, options, &mut flags);
+        position_offsets(
+            days,
+            &members,
+            review_excluded,
+            &unresolved,
+            options,
+            &mut flags,
+        );
     }
     StaticFlags { flags, unresolved }
 }
@@ -155,27 +164,46 @@ fn gnss_ins_quality(days: &[CombinedDay], options: &StabilityOptions, flags: &mu
     let z = standard_normal().inverse_cdf(1.0 - options.alpha);
     let unit = options.angle_unit;
     for attitude in [false, true] {
-        let get = |d: &CombinedDay| if attitude { d.eo_std_attitude } else { d.eo_std_position_m };
+        let get = |d: &CombinedDay| {
+            if attitude {
+                d.eo_std_attitude
+            } else {
+                d.eo_std_position_m
+            }
+        };
         for axis in 0..3 {
             let parameter = if attitude {
                 format!("eo_std_attitude.{}", ANGLES[axis])
             } else {
                 format!("eo_std_position.{}", AXES[axis])
             };
-            let show = |v: f64| if attitude { fmt_angle(v, unit) } else { format!("{v:.3} m") };
+            let show = |v: f64| {
+                if attitude {
+                    fmt_angle(v, unit)
+                } else {
+                    format!("{v:.3} m")
+                }
+            };
             let what = if attitude {
                 format!("attitude {}", ANGLE_SYMBOLS[axis])
             } else {
                 format!("position {}", AXES[axis].to_uppercase())
             };
-            let values: Vec<f64> = days.iter().filter_map(|d| get(d).map(|v| v[axis])).collect();
+            let values: Vec<f64> = days
+                .iter()
+                .filter_map(|d| get(d).map(|v| v[axis]))
+                .collect();
             let typical = if values.len() >= options.min_days_robust {
-                median(&values).zip(robust_scale(&values)).filter(|(m, _)| *m > 0.0)
+                median(&values)
+                    .zip(robust_scale(&values))
+                    .filter(|(m, _)| *m > 0.0)
             } else {
                 None
             };
             for (day, out) in days.iter().zip(flags.iter_mut()) {
-                let Some(s) = get(day).map(|v| v[axis]) else { continue };
+                let Some(s) = get(day).map(|v| v[axis]) else {
+                    continue;
+                };
                 if let Some((med, scale)) = typical {
                     let ratio = s / med;
                     let threshold = options.eo_ratio_min.max(1.0 + z * scale / med);
@@ -201,7 +229,9 @@ fn gnss_ins_quality(days: &[CombinedDay], options: &StabilityOptions, flags: &mu
                     day.eo_apriori_position_m.or(options.apriori_eo_position_m)
                 };
                 if let (Some(prior), Some(dof)) = (prior, day.eo_dof.filter(|&d| d > 0)) {
-                    let Ok(chi2) = ChiSquared::new(f64::from(dof)) else { continue };
+                    let Ok(chi2) = ChiSquared::new(f64::from(dof)) else {
+                        continue;
+                    };
                     let threshold = chi2.inverse_cdf(1.0 - options.alpha);
                     let statistic = f64::from(dof) * (s / prior[axis]).powi(2);
                     if statistic > threshold {
@@ -243,8 +273,14 @@ fn strip_attitude_jump(day: &CombinedDay, options: &StabilityOptions, out: &mut 
     if statistic <= threshold {
         return;
     }
-    let hi = strips.iter().max_by(|a, b| a.w0_rad.total_cmp(&b.w0_rad)).unwrap_or(&strips[0]);
-    let lo = strips.iter().min_by(|a, b| a.w0_rad.total_cmp(&b.w0_rad)).unwrap_or(&strips[0]);
+    let hi = strips
+        .iter()
+        .max_by(|a, b| a.w0_rad.total_cmp(&b.w0_rad))
+        .unwrap_or(&strips[0]);
+    let lo = strips
+        .iter()
+        .min_by(|a, b| a.w0_rad.total_cmp(&b.w0_rad))
+        .unwrap_or(&strips[0]);
     out.push(Flag {
         kind: FlagKind::StripAttitudeJump,
         parameter: "attitude_offsets.w0".to_string(),
@@ -298,7 +334,9 @@ fn boresight_outliers(
         if values.len() < options.min_days_robust {
             return;
         }
-        let (Some(centre), Some(scale)) = (median(&values), robust_scale(&values)) else { return };
+        let (Some(centre), Some(scale)) = (median(&values), robust_scale(&values)) else {
+            return;
+        };
         for &i in members {
             let sigma = days[i].sigma.map_or(0.0, |s| s[axis]);
             let denominator = (sigma * sigma + scale * scale).sqrt();

@@ -106,7 +106,11 @@ impl<'r> Analysis<'r> {
         options: &StabilityOptions,
     ) -> Self {
         let installation = options.installation.clone().unwrap_or_else(|| {
-            records.iter().map(|r| r.installation.clone()).min().unwrap_or_default()
+            records
+                .iter()
+                .map(|r| r.installation.clone())
+                .min()
+                .unwrap_or_default()
         });
         let in_range = |day: NaiveDate| {
             options.from.is_none_or(|f| day >= f) && options.to.is_none_or(|t| day <= t)
@@ -117,12 +121,17 @@ impl<'r> Analysis<'r> {
             .collect();
         let days = combine_days(&selected);
 
-        let mut segment_starts: Vec<NaiveDate> =
-            events.iter().filter(|e| e.segments).map(|e| e.day).collect();
+        let mut segment_starts: Vec<NaiveDate> = events
+            .iter()
+            .filter(|e| e.segments)
+            .map(|e| e.day)
+            .collect();
         segment_starts.sort();
         segment_starts.dedup();
-        let segment: Vec<usize> =
-            days.iter().map(|d| segment_starts.partition_point(|&s| s <= d.day)).collect();
+        let segment: Vec<usize> = days
+            .iter()
+            .map(|d| segment_starts.partition_point(|&s| s <= d.day))
+            .collect();
 
         // Reviews per day, oldest first: the last decides (ties by input order, stable sort).
         let mut by_day: BTreeMap<NaiveDate, Vec<&Review>> = BTreeMap::new();
@@ -137,8 +146,10 @@ impl<'r> Analysis<'r> {
                 list
             })
             .collect();
-        let decisions: Vec<Option<bool>> =
-            reviews.iter().map(|list| list.last().map(|r| r.excluded)).collect();
+        let decisions: Vec<Option<bool>> = reviews
+            .iter()
+            .map(|list| list.last().map(|r| r.excluded))
+            .collect();
         let review_excluded: Vec<bool> = decisions.iter().map(|d| *d == Some(true)).collect();
 
         let fixed = flags::static_flags(&days, &segment, &review_excluded, options);
@@ -179,35 +190,55 @@ impl<'r> Analysis<'r> {
             .filter(|&i| !self.excluded[i])
             .map(|i| values[i])
             .collect();
-        let summary = Summary { all: stats(summarise(&values)), accepted: stats(summarise(&accepted)) };
+        let summary = Summary {
+            all: stats(summarise(&values)),
+            accepted: stats(summarise(&accepted)),
+        };
 
         let dates: Vec<NaiveDate> = self.days.iter().map(|d| d.day).collect();
         let include: Vec<bool> = self.excluded.iter().map(|e| !e).collect();
-        let rolling = rolling(&dates, &values, &include, &self.segment, options.window_days.max(1))
-            .into_iter()
-            .map(|p| RollingRow {
-                day: p.day,
-                n: p.n,
-                mean: p.mean.map(|v| v.map(|x| unit.from_rad(x))),
-                std_sample: p.std_sample.map(|v| v.map(|x| unit.from_rad(x))),
-                std_population: p.std_population.map(|v| v.map(|x| unit.from_rad(x))),
-            })
-            .collect();
+        let rolling = rolling(
+            &dates,
+            &values,
+            &include,
+            &self.segment,
+            options.window_days.max(1),
+        )
+        .into_iter()
+        .map(|p| RollingRow {
+            day: p.day,
+            n: p.n,
+            mean: p.mean.map(|v| v.map(|x| unit.from_rad(x))),
+            std_sample: p.std_sample.map(|v| v.map(|x| unit.from_rad(x))),
+            std_population: p.std_population.map(|v| v.map(|x| unit.from_rad(x))),
+        })
+        .collect();
 
-        let recommended = recommend::recommended(&self.judged(), unit, options.recommend_vertical_offset);
+        let recommended =
+            recommend::recommended(&self.judged(), unit, options.recommend_vertical_offset);
 
         let dg_forecast: Vec<DgForecastRow> = self
             .days
             .iter()
-            .filter_map(|d| d.dg_forecast_rms_m.map(|rms_m| DgForecastRow { day: d.day, rms_m }))
+            .filter_map(|d| {
+                d.dg_forecast_rms_m
+                    .map(|rms_m| DgForecastRow { day: d.day, rms_m })
+            })
             .collect();
         let dg_rows: Vec<[f64; 3]> = dg_forecast.iter().map(|r| r.rms_m).collect();
-        let dg_forecast_summary =
-            DgForecastSummary { n: dg_rows.len(), mean_rms_m: summarise(&dg_rows).mean };
+        let dg_forecast_summary = DgForecastSummary {
+            n: dg_rows.len(),
+            mean_rms_m: summarise(&dg_rows).mean,
+        };
 
         let mut event_reports: Vec<EventReport> = events
             .iter()
-            .map(|e| EventReport { day: e.day, kind: e.kind, note: e.note.clone(), segments: e.segments })
+            .map(|e| EventReport {
+                day: e.day,
+                kind: e.kind,
+                note: e.note.clone(),
+                segments: e.segments,
+            })
             .collect();
         event_reports.sort_by(|a, b| a.day.cmp(&b.day).then_with(|| a.note.cmp(&b.note)));
 
@@ -222,7 +253,11 @@ impl<'r> Analysis<'r> {
                     index: k,
                     from,
                     event: from.and_then(|f| {
-                        events.iter().filter(|e| e.segments && e.day == f).map(|e| e.kind).next()
+                        events
+                            .iter()
+                            .filter(|e| e.segments && e.day == f)
+                            .map(|e| e.kind)
+                            .next()
                     }),
                     days: self.segment.iter().filter(|&&s| s == k).count(),
                     accepted: stats(summarise(&members)),
@@ -239,9 +274,13 @@ impl<'r> Analysis<'r> {
             .zip(self.change)
             .zip(self.reviews)
             .zip(self.segment)
-            .map(|((((((day, flags), excluded), unresolved), change), reviews), segment)| {
-                report_day(day, flags, excluded, unresolved, change, &reviews, segment, unit)
-            })
+            .map(
+                |((((((day, flags), excluded), unresolved), change), reviews), segment)| {
+                    report_day(
+                        day, flags, excluded, unresolved, change, &reviews, segment, unit,
+                    )
+                },
+            )
             .collect();
 
         StabilityReport {
@@ -260,7 +299,10 @@ impl<'r> Analysis<'r> {
     }
 }
 
-#[expect(clippy::too_many_arguments, reason = "one row of the zipped per-day columns")]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one row of the zipped per-day columns"
+)]
 fn report_day(
     day: CombinedDay,
     flags: Vec<Flag>,

@@ -30,7 +30,11 @@ pub(crate) fn boresight_values(
         value: unit.from_rad(mean[i]),
         sigma: sigma.map(|s| unit.from_rad(s[i])),
     };
-    BoresightValues { omega: v(0), phi: v(1), kappa: v(2) }
+    BoresightValues {
+        omega: v(0),
+        phi: v(1),
+        kappa: v(2),
+    }
 }
 
 fn sigma_of_mean(moments: &Moments3, single: Option<[f64; 3]>) -> Option<[f64; 3]> {
@@ -50,12 +54,18 @@ pub(crate) fn recommended(
     let accepted: Vec<usize> = (0..judged.days.len())
         .filter(|&i| judged.segment[i] == current && !judged.excluded[i])
         .collect();
-    let mut moments = Moments3::new(accepted.first().map_or([0.0; 3], |&i| judged.days[i].boresight));
+    let mut moments = Moments3::new(
+        accepted
+            .first()
+            .map_or([0.0; 3], |&i| judged.days[i].boresight),
+    );
     for &i in &accepted {
         moments.add(&judged.days[i].boresight);
     }
     let single = accepted.first().and_then(|&i| judged.days[i].sigma);
-    let boresight = moments.mean().map(|m| boresight_values(m, sigma_of_mean(&moments, single), unit));
+    let boresight = moments
+        .mean()
+        .map(|m| boresight_values(m, sigma_of_mean(&moments, single), unit));
     let vertical_offset_m = with_vertical_offset
         .then(|| {
             let c0: Vec<f64> = accepted
@@ -93,7 +103,10 @@ pub struct RecommendationEntry {
 pub(crate) fn history(judged: &Judged<'_>, unit: AngleUnit) -> Vec<RecommendationEntry> {
     let mut out: Vec<RecommendationEntry> = Vec::new();
     let mut push = |entry: RecommendationEntry| {
-        if out.last().is_some_and(|last| last.valid_from == entry.valid_from) {
+        if out
+            .last()
+            .is_some_and(|last| last.valid_from == entry.valid_from)
+        {
             out.pop();
         }
         out.push(entry);
@@ -104,7 +117,8 @@ pub(crate) fn history(judged: &Judged<'_>, unit: AngleUnit) -> Vec<Recommendatio
     let mut next_start = 0;
     for (i, day) in judged.days.iter().enumerate() {
         // Events that open segments up to this day.
-        while next_start < judged.segment_starts.len() && judged.segment_starts[next_start] <= day.day
+        while next_start < judged.segment_starts.len()
+            && judged.segment_starts[next_start] <= day.day
         {
             segment = next_start + 1;
             moments = Moments3::new(day.boresight);
@@ -129,17 +143,27 @@ pub(crate) fn history(judged: &Judged<'_>, unit: AngleUnit) -> Vec<Recommendatio
             valid_from: day.day,
             segment,
             n: moments.n(),
-            boresight: moments.mean().map(|m| boresight_values(m, sigma_of_mean(&moments, single), unit)),
+            boresight: moments
+                .mean()
+                .map(|m| boresight_values(m, sigma_of_mean(&moments, single), unit)),
         });
     }
     for (k, &start) in judged.segment_starts.iter().enumerate().skip(next_start) {
-        push(RecommendationEntry { valid_from: start, segment: k + 1, n: 0, boresight: None });
+        push(RecommendationEntry {
+            valid_from: start,
+            segment: k + 1,
+            n: 0,
+            boresight: None,
+        });
     }
     out
 }
 
 /// The recommendation in force on `day`: the last entry that became valid on or before it.
-pub fn recommended_on(history: &[RecommendationEntry], day: NaiveDate) -> Option<&RecommendationEntry> {
+pub fn recommended_on(
+    history: &[RecommendationEntry],
+    day: NaiveDate,
+) -> Option<&RecommendationEntry> {
     let k = history.partition_point(|e| e.valid_from <= day);
     k.checked_sub(1).map(|k| &history[k])
 }

@@ -21,7 +21,10 @@ pub struct SeriesRow {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SeriesError {
     #[error("unknown parameter `{parameter}`; valid: {}", valid.join(", "))]
-    UnknownParameter { parameter: String, valid: Vec<&'static str> },
+    UnknownParameter {
+        parameter: String,
+        valid: Vec<&'static str>,
+    },
 }
 
 /// The parameters [`series`] knows.
@@ -74,7 +77,10 @@ fn extractor(parameter: &str) -> Option<(Extract, usize)> {
         "check_rms" => (|d, i| d.check_rms_dg_m.map(|v| (v[i], None)), axis),
         "check_rms_integrated" => (|d, i| d.check_rms_integrated_m.map(|v| (v[i], None)), axis),
         "dg_forecast" => (|d, i| d.dg_forecast_rms_m.map(|v| (v[i], None)), axis),
-        "offset" => (|d, i| d.position_offset[i].map(|o| (o.value, Some(o.sigma))), offset),
+        "offset" => (
+            |d, i| d.position_offset[i].map(|o| (o.value, Some(o.sigma))),
+            offset,
+        ),
         // Rolling rows are matched by day in `series`.
         "rolling" => (|_, _| None, angle),
         _ => return None,

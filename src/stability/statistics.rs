@@ -36,7 +36,11 @@ pub fn median(xs: &[f64]) -> Option<f64> {
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
 }
 
 /// Median absolute deviation from the median (unscaled).
@@ -83,13 +87,18 @@ pub struct Moments3 {
 
 impl Moments3 {
     pub fn new(shift: [f64; 3]) -> Self {
-        Self { n: 0, shift, sum: [0.0; 3], sum_sq: [0.0; 3] }
+        Self {
+            n: 0,
+            shift,
+            sum: [0.0; 3],
+            sum_sq: [0.0; 3],
+        }
     }
 
     pub fn add(&mut self, x: &[f64; 3]) {
         self.n += 1;
-        for i in 0..3 {
-            let d = x[i] - self.shift[i];
+        for (i, value) in x.iter().enumerate() {
+            let d = value - self.shift[i];
             self.sum[i] += d;
             self.sum_sq[i] += d * d;
         }
@@ -97,8 +106,8 @@ impl Moments3 {
 
     pub fn remove(&mut self, x: &[f64; 3]) {
         self.n -= 1;
-        for i in 0..3 {
-            let d = x[i] - self.shift[i];
+        for (i, value) in x.iter().enumerate() {
+            let d = value - self.shift[i];
             self.sum[i] -= d;
             self.sum_sq[i] -= d * d;
         }
@@ -225,8 +234,9 @@ mod tests {
 
     #[test]
     fn moving_range_ignores_a_step() {
-        let xs: Vec<f64> =
-            (0..40).map(|i| if i % 2 == 0 { 0.0 } else { 1.0 } + if i >= 20 { 50.0 } else { 0.0 }).collect();
+        let xs: Vec<f64> = (0..40)
+            .map(|i| if i % 2 == 0 { 0.0 } else { 1.0 } + if i >= 20 { 50.0 } else { 0.0 })
+            .collect();
         let s = moving_range_scale(&xs).unwrap();
         // Successive differences are 1 except at the step; median 1 → 1.4826/√2.
         assert!((s - mad_to_sigma() / std::f64::consts::SQRT_2).abs() < 1e-12);
@@ -235,10 +245,12 @@ mod tests {
     #[test]
     fn rolling_matches_brute_force() {
         let start = NaiveDate::from_ymd_opt(2020, 1, 1).unwrap();
-        let days: Vec<NaiveDate> =
-            (0..200).map(|i| start + chrono::Days::new(i * 3 / 2 + (i / 50) * 20)).collect();
-        let values: Vec<[f64; 3]> =
-            (0..200).map(|i| [(i as f64 * 0.37).sin(), (i as f64).cos(), i as f64 * 1e-3]).collect();
+        let days: Vec<NaiveDate> = (0..200)
+            .map(|i| start + chrono::Days::new(i * 3 / 2 + (i / 50) * 20))
+            .collect();
+        let values: Vec<[f64; 3]> = (0..200)
+            .map(|i| [(i as f64 * 0.37).sin(), (i as f64).cos(), i as f64 * 1e-3])
+            .collect();
         let include: Vec<bool> = (0..200).map(|i| i % 5 != 3).collect();
         let segment: Vec<usize> = (0..200).map(|i| usize::from(i >= 120)).collect();
         let got = rolling(&days, &values, &include, &segment, 30);
@@ -251,10 +263,19 @@ mod tests {
                 .collect();
             let expect = summarise(&window);
             assert_eq!(point.n, expect.n, "day {k}");
-            assert_eq!(point.std_sample.is_some(), expect.std_sample.is_some(), "day {k}");
+            assert_eq!(
+                point.std_sample.is_some(),
+                expect.std_sample.is_some(),
+                "day {k}"
+            );
             if let (Some(a), Some(b)) = (point.std_sample, expect.std_sample) {
                 for i in 0..3 {
-                    assert!((a[i] - b[i]).abs() < 1e-9, "day {k} axis {i}: {} vs {}", a[i], b[i]);
+                    assert!(
+                        (a[i] - b[i]).abs() < 1e-9,
+                        "day {k} axis {i}: {} vs {}",
+                        a[i],
+                        b[i]
+                    );
                 }
             }
             if let (Some(a), Some(b)) = (point.mean, expect.mean) {
