@@ -462,7 +462,7 @@ fn chi2_catches_a_shift_split_across_the_axes() {
     let chi2 = last.change.chi2.unwrap();
     assert!((chi2 - 3.0 * per_angle * per_angle).abs() < 1e-6, "{chi2}");
     assert!(
-        chi2 > last.change.chi2_threshold && (last.change.chi2_threshold - 16.266).abs() < 1e-2
+        chi2 > report.tests.chi2_threshold && (report.tests.chi2_threshold - 16.266).abs() < 1e-2
     );
     // The same day without the shift passes.
     assert!(report.days[19].flags.is_empty());

@@ -32,14 +32,10 @@ pub struct ChangeStatistics {
     /// χ²(3) congruence statistic; `null` while the reference has too few days.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub chi2: Option<f64>,
-    pub chi2_threshold: f64,
-    /// CUSUM sums [ω, φ, κ] after this day (upper and lower), in units of `scale`.
+    /// CUSUM sums [ω, φ, κ] after this day (upper and lower), in units of the segment's
+    /// `cusum_scale`.
     pub cusum_upper: [f64; 3],
     pub cusum_lower: [f64; 3],
-    pub cusum_threshold: f64,
-    /// Robust day-to-day scatter of the segment the CUSUM is standardised by.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub scale: Option<[f64; 3]>,
 }
 
 /// A day's standing with reviewers: `Some(true)` excluded, `Some(false)` accepted.
@@ -50,6 +46,9 @@ pub(crate) struct Sequential {
     pub flags: Vec<Vec<Flag>>,
     pub excluded: Vec<bool>,
     pub change: Vec<ChangeStatistics>,
+    /// (segment, the robust day-to-day scatter its CUSUM is standardised by, rad).
+    pub scales: Vec<(usize, Option<[f64; 3]>)>,
+    pub chi2_threshold: f64,
 }
 
 /// Runs the change tests and decides each day's `excluded` (api-v1: excluded by a reviewer, or
@@ -67,6 +66,7 @@ pub(crate) fn sequential(
     let mut flags: Vec<Vec<Flag>> = static_flags.to_vec();
     let mut excluded = vec![false; n];
     let mut change = Vec::with_capacity(n);
+    let mut scales = Vec::new();
     let mut start = 0;
     while start < n {
         let end = (start..n)
@@ -74,6 +74,7 @@ pub(crate) fn sequential(
             .unwrap_or(n);
         let clean = |i: usize| decisions[i] != Some(true) && static_flags[i].is_empty();
         let scale = segment_scale(days, (start..end).filter(|&i| clean(i)));
+        scales.push((segment[start], scale));
         let mut reference = Moments3::new(days[start].boresight);
         let (mut upper, mut lower) = ([0.0; 3], [0.0; 3]);
         for i in start..end {
@@ -81,11 +82,8 @@ pub(crate) fn sequential(
             let mut stats = ChangeStatistics {
                 reference_days: reference.n(),
                 chi2: None,
-                chi2_threshold,
                 cusum_upper: upper,
                 cusum_lower: lower,
-                cusum_threshold: options.cusum_h,
-                scale: scale.map(|s| s.map(|v| options.angle_unit.from_rad(v))),
             };
             let ready = reference.n() >= options.change_min_days.max(2);
             if let (true, Some(mean), Some(var)) = (ready, reference.mean(), reference.var_sample())
@@ -144,6 +142,8 @@ pub(crate) fn sequential(
         flags,
         excluded,
         change,
+        scales,
+        chi2_threshold,
     }
 }
 

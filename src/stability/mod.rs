@@ -42,13 +42,13 @@ pub use recommend::{RecommendationEntry, recommended_on};
 pub use report::{
     AngleValue, BoresightValues, DgForecastRow, DgForecastSummary, EventReport, LengthValue,
     Recommended, ReportDay, ReviewReport, RollingRow, SegmentReport, StabilityReport, Summary,
-    SummaryStats,
+    SummaryStats, TestSettings,
 };
 pub use series::{SERIES_PARAMETERS, SeriesError, SeriesRow, series};
 
 use combine::{CombinedDay, combine_days};
 use recommend::Judged;
-use statistics::{Summary3, rolling, summarise};
+use statistics::{Summary3, rolling, summarise, tidy};
 
 /// The long-term stability report of one installation (api-v1 "Stability").
 pub fn analyse(
@@ -96,6 +96,8 @@ struct Analysis<'r> {
     excluded: Vec<bool>,
     unresolved: Vec<Vec<String>>,
     change: Vec<ChangeStatistics>,
+    scales: Vec<(usize, Option<[f64; 3]>)>,
+    chi2_threshold: f64,
 }
 
 impl<'r> Analysis<'r> {
@@ -164,6 +166,8 @@ impl<'r> Analysis<'r> {
             excluded: seq.excluded,
             unresolved: fixed.unresolved,
             change: seq.change,
+            scales: seq.scales,
+            chi2_threshold: seq.chi2_threshold,
         }
     }
 
@@ -181,9 +185,9 @@ impl<'r> Analysis<'r> {
         let unit = options.angle_unit;
         let stats = |s: Summary3| SummaryStats {
             n: s.n,
-            mean: s.mean.map(|v| v.map(|x| unit.from_rad(x))),
-            std_sample: s.std_sample.map(|v| v.map(|x| unit.from_rad(x))),
-            std_population: s.std_population.map(|v| v.map(|x| unit.from_rad(x))),
+            mean: s.mean.map(|v| v.map(|x| tidy(unit.from_rad(x)))),
+            std_sample: s.std_sample.map(|v| v.map(|x| tidy(unit.from_rad(x)))),
+            std_population: s.std_population.map(|v| v.map(|x| tidy(unit.from_rad(x)))),
         };
         let values: Vec<[f64; 3]> = self.days.iter().map(|d| d.boresight).collect();
         let accepted: Vec<[f64; 3]> = (0..self.days.len())
@@ -208,9 +212,9 @@ impl<'r> Analysis<'r> {
         .map(|p| RollingRow {
             day: p.day,
             n: p.n,
-            mean: p.mean.map(|v| v.map(|x| unit.from_rad(x))),
-            std_sample: p.std_sample.map(|v| v.map(|x| unit.from_rad(x))),
-            std_population: p.std_population.map(|v| v.map(|x| unit.from_rad(x))),
+            mean: p.mean.map(|v| v.map(|x| tidy(unit.from_rad(x)))),
+            std_sample: p.std_sample.map(|v| v.map(|x| tidy(unit.from_rad(x)))),
+            std_population: p.std_population.map(|v| v.map(|x| tidy(unit.from_rad(x)))),
         })
         .collect();
 
@@ -261,6 +265,12 @@ impl<'r> Analysis<'r> {
                     }),
                     days: self.segment.iter().filter(|&&s| s == k).count(),
                     accepted: stats(summarise(&members)),
+                    cusum_scale: self
+                        .scales
+                        .iter()
+                        .find(|(s, _)| *s == k)
+                        .and_then(|(_, scale)| *scale)
+                        .map(|v| v.map(|x| tidy(unit.from_rad(x)))),
                 }
             })
             .collect();
@@ -295,6 +305,13 @@ impl<'r> Analysis<'r> {
             dg_forecast_summary,
             events: event_reports,
             segments,
+            tests: TestSettings {
+                alpha: options.alpha,
+                chi2_threshold: self.chi2_threshold,
+                cusum_k: options.cusum_k,
+                cusum_h: options.cusum_h,
+                correlation_limit: options.correlation_limit,
+            },
         }
     }
 }
@@ -320,7 +337,9 @@ fn report_day(
         segment,
         boresight: recommend::boresight_values(day.boresight, day.sigma, unit),
         eo_std_position_m: day.eo_std_position_m,
-        eo_std_attitude: day.eo_std_attitude.map(|v| v.map(|x| unit.from_rad(x))),
+        eo_std_attitude: day
+            .eo_std_attitude
+            .map(|v| v.map(|x| tidy(unit.from_rad(x)))),
         flags,
         excluded,
         review: reviews.last().map(|r| ReviewReport {

@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use super::combine::CombinedDay;
 use super::report::{AngleValue, BoresightValues, LengthValue, Recommended};
-use super::statistics::{Moments3, mean, std_sample};
+use super::statistics::{Moments3, mean, std_sample, tidy};
 use crate::flight::AngleUnit;
 
 /// The days as the analysis judged them (radians), in time order.
@@ -27,8 +27,8 @@ pub(crate) fn boresight_values(
     unit: AngleUnit,
 ) -> BoresightValues {
     let v = |i: usize| AngleValue {
-        value: unit.from_rad(mean[i]),
-        sigma: sigma.map(|s| unit.from_rad(s[i])),
+        value: tidy(unit.from_rad(mean[i])),
+        sigma: sigma.map(|s| tidy(unit.from_rad(s[i]))),
     };
     BoresightValues {
         omega: v(0),

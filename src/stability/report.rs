@@ -65,6 +65,7 @@ pub struct ReportDay {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sigma0: Option<f64>,
     /// Block position offsets a0, b0, c0 (m) where estimated.
+    #[serde(skip_serializing_if = "no_offset")]
     pub position_offset: [Option<TestedValue>; 3],
     #[serde(skip_serializing_if = "Option::is_none")]
     pub check_rms_dg_m: Option<[f64; 3]>,
@@ -72,6 +73,10 @@ pub struct ReportDay {
     pub check_rms_integrated_m: Option<[f64; 3]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dg_forecast_rms_m: Option<[f64; 3]>,
+}
+
+fn no_offset(offsets: &[Option<TestedValue>; 3]) -> bool {
+    offsets.iter().all(Option::is_none)
 }
 
 /// Mean and STDs of the boresight angles over a set of days (`null` where too few).
@@ -152,6 +157,20 @@ pub struct SegmentReport {
     pub event: Option<EventKind>,
     pub days: usize,
     pub accepted: SummaryStats,
+    /// Robust day-to-day scatter [ω, φ, κ] the CUSUM is standardised by.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cusum_scale: Option<[f64; 3]>,
+}
+
+/// The settings of the automatic tests the flags come from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TestSettings {
+    pub alpha: f64,
+    /// χ²(3) quantile at 1 − α of the congruence test.
+    pub chi2_threshold: f64,
+    pub cusum_k: f64,
+    pub cusum_h: f64,
+    pub correlation_limit: f64,
 }
 
 /// The long-term stability report of one installation.
@@ -168,4 +187,5 @@ pub struct StabilityReport {
     pub dg_forecast_summary: DgForecastSummary,
     pub events: Vec<EventReport>,
     pub segments: Vec<SegmentReport>,
+    pub tests: TestSettings,
 }

@@ -71,6 +71,21 @@ pub fn moving_range_scale(xs: &[f64]) -> Option<f64> {
     median(&diffs).map(|m| m * mad_to_sigma() / std::f64::consts::SQRT_2)
 }
 
+/// `x` rounded to 12 significant digits: strips the noise of unit conversions
+/// (0.0009999999999999998 → 0.001) from reported figures without touching their meaning.
+pub fn tidy(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let exponent = 11 - x.abs().log10().floor() as i32;
+    if !(-300..=300).contains(&exponent) {
+        return x;
+    }
+    let scale = 10f64.powi(exponent);
+    let rounded = (x * scale).round() / scale;
+    if rounded.is_finite() { rounded } else { x }
+}
+
 pub(crate) fn standard_normal() -> Normal {
     Normal::standard()
 }
