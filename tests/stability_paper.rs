@@ -803,3 +803,80 @@ fn from_and_to_restrict_the_days() {
     assert_eq!((days[0], days[4]), (date("2001-02-05"), date("2001-02-24")));
     assert_eq!(report.installation, "rmk-top30");
 }
+
+#[test]
+fn a_dgcal_adjustment_result_becomes_a_day_record() {
+    use dgcal::adjust::result::AdjustmentResult;
+    let json = serde_json::json!({
+        "format": "dgcal.result/1", "flight_id": "F-10", "installation": "rmk-top30",
+        "day": "2001-02-18", "angle_unit": "gon", "converged": true, "iterations": 4,
+        "sigma0": 1.8, "redundancy": 300,
+        "sigma0_test": {"statistic": 972.0, "lower": 253.0, "upper": 351.0, "level": 0.05, "passed": false},
+        "observations": {"image_points": 600, "gnss_positions": 14, "ins_attitudes": 14, "control_points": 21, "unknowns": 120},
+        "boresight": {"omega": {"value": 0.4880, "sigma": 0.0020}, "phi": {"value": 0.0617, "sigma": 0.0021},
+                      "kappa": {"value": -0.1431, "sigma": 0.0012}},
+        "position_offsets": [{"group": "block",
+            "c0": {"value": 0.31, "sigma": 0.02, "significant": true, "t": 15.5},
+            "a0": {"value": 0.01, "sigma": 0.02, "significant": false, "eliminated": true, "t": 0.5}}],
+        "attitude_offsets": [
+            {"group": "10", "w0": {"value": 0.0081, "sigma": 0.0009, "significant": true, "t": 9.0}},
+            {"group": "11", "w0": {"value": -0.0081, "sigma": 0.0009, "significant": true, "t": -9.0}}],
+        "attitude_drifts": [],
+        "self_calibration": {"parameters": [], "deformation_grid": {"x_mm": [], "y_mm": [], "dx_um": [], "dy_um": [], "max_um": 0.0}},
+        "calibration_correlation": {"names": ["boresight.omega", "c0", "ebner.b1"],
+                                    "matrix": [[1.0, 0.2, 0.1], [0.2, 1.0, -0.93], [0.1, -0.93, 1.0]]},
+        "check_points": {"direct_georeferencing": {"rms_m": [0.076, 0.17, 0.365], "points": []},
+                         "integrated": {"rms_m": null, "points": []}},
+        "eo_differences": {"available": true,
+            "block": {"n": 14, "position_std_m": [0.197, 0.156, 0.118], "attitude_std": [0.0058, 0.0034, 0.0226]},
+            "strips": {}, "exposures": []},
+        "flagged_observations": [], "variance_components": [],
+        "reliability": {"control_points": []},
+        "exposures": [], "object_points": [],
+        "convergence": {"reason": "step", "measured": 1e-9, "threshold": 1e-8, "history": [], "adjustments": 1}
+    });
+    let result: AdjustmentResult = serde_json::from_value(json).unwrap();
+    let record = DayRecord::from_adjustment(&result, 0.9).unwrap();
+    assert_eq!(record.day, date("2001-02-18"));
+    assert_eq!(record.source, "dgcal");
+    assert!((record.boresight_rad[2] - (-0.1431 * GON)).abs() < 1e-15);
+    assert!((record.boresight_sigma_rad.unwrap()[2] - 0.0012 * GON).abs() < 1e-15);
+    assert!((record.eo_std_attitude_rad.unwrap()[2] - 0.0226 * GON).abs() < 1e-15);
+    assert_eq!(record.eo_dof, Some(13));
+    assert!(
+        record.position_offset[0].is_none(),
+        "eliminated offsets are not monitored"
+    );
+    assert_eq!(record.position_offset[2].unwrap().value, 0.31);
+    assert_eq!(record.strip_heading_offsets.len(), 2);
+    assert_eq!(record.high_correlations.len(), 1);
+    assert_eq!(
+        (
+            record.high_correlations[0].a.as_str(),
+            record.high_correlations[0].b.as_str()
+        ),
+        ("c0", "ebner.b1")
+    );
+    assert!(!record.sigma0.unwrap().passed);
+    assert_eq!(record.check_rms_dg_m, Some([0.076, 0.17, 0.365]));
+
+    // In the report: σ0 and strip-jump flags, c0 and b1 unresolved, angles back in gon.
+    let mut days = paper_days();
+    days[3] = DayRecord {
+        installation: "rmk-top30".into(),
+        ..record
+    };
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    let feb18 = day(&report, "2001-02-18");
+    let kinds: Vec<FlagKind> = feb18.flags.iter().map(|f| f.kind).collect();
+    assert!(
+        kinds.contains(&FlagKind::Sigma0Test) && kinds.contains(&FlagKind::StripAttitudeJump),
+        "{kinds:?}"
+    );
+    assert_eq!(
+        feb18.unresolved,
+        vec!["ebner.b1".to_string(), "offset.c0".into()]
+    );
+    assert!((feb18.boresight.kappa.value + 0.1431).abs() < 1e-12);
+    assert_eq!(feb18.boresight.kappa.sigma, Some(0.0012));
+}
