@@ -7,8 +7,11 @@ use tracing_subscriber::EnvFilter;
 /// `json`. A second call (several apps in one test process) keeps the first subscriber.
 pub fn init(filter: &str, json: bool) {
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(filter));
+    // Colours only for a terminal: a log file or collector gets plain text.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(ansi)
         .with_writer(std::io::stderr);
     let _already_set = if json {
         builder

@@ -27,8 +27,9 @@ use metrics_exporter_prometheus::PrometheusHandle;
 use tokio::sync::Notify;
 use tower::ServiceBuilder;
 use tower::limit::GlobalConcurrencyLimitLayer;
+use tower_http::LatencyUnit;
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
-use tower_http::trace::TraceLayer;
+use tower_http::trace::{DefaultOnResponse, TraceLayer};
 use utoipa::OpenApi;
 
 pub use auth::Authenticator;
@@ -114,20 +115,25 @@ pub fn app(state: AppState) -> Router {
             settings.max_concurrent_requests,
         ))
         .timeout(settings.request_timeout());
-    let trace = TraceLayer::new_for_http().make_span_with(|request: &Request| {
-        let id = request
-            .headers()
-            .get(&REQUEST_ID)
-            .and_then(|v| v.to_str().ok())
-            .unwrap_or("");
-        tracing::info_span!(
-            "request",
-            request.id = %id,
-            method = %request.method(),
-            uri = %request.uri().path(),
-            principal = tracing::field::Empty,
-        )
-    });
+    let on_response = DefaultOnResponse::new()
+        .level(tracing::Level::INFO)
+        .latency_unit(LatencyUnit::Millis);
+    let trace = TraceLayer::new_for_http()
+        .on_response(on_response)
+        .make_span_with(|request: &Request| {
+            let id = request
+                .headers()
+                .get(&REQUEST_ID)
+                .and_then(|v| v.to_str().ok())
+                .unwrap_or("");
+            tracing::info_span!(
+                "request",
+                request.id = %id,
+                method = %request.method(),
+                uri = %request.uri().path(),
+                principal = tracing::field::Empty,
+            )
+        });
     routes
         .layer(middleware::from_fn(track))
         .layer(DefaultBodyLimit::max(settings.body_limit_bytes))
