@@ -14,6 +14,32 @@
 //! 4. summary (all / accepted), rolling statistics, recommended calibration, DG forecast.
 //!
 //! Days are sorted internally, so the report does not depend on the order of the input.
+//!
+//! Wiring (store and HTTP):
+//! - a finished adjustment: [`DayRecord::from_adjustment`]`(&result, options.correlation_limit)`;
+//!   an import (`POST …/calibrations`): one `DayRecord` per row, angles converted to radians,
+//!   `source` from the body, `check_rms_m` into `check_rms_dg_m` (or `dg_forecast_rms_m` where
+//!   the import states the long-term calibration was applied, as the seed paper's table 5);
+//! - pass records in ingestion order: a re-import of the same (day, source, flight id)
+//!   supersedes the earlier one;
+//! - `GET …/stability?from&to&window_days` → [`analyse`] with those options, JSON as is, or
+//!   [`render_csv`] for `Accept: text/csv`; `GET …/series?parameter` → [`series`] of the report,
+//!   [`SeriesError`] as a 400 (it lists the valid names);
+//! - "which calibration was recommended on date D": [`recommendation_history`] and
+//!   [`recommended_on`] (judged with today's reviews; the store may also keep each issued
+//!   `recommended` it served).
+//!
+//! [`DayRecord`]: crate::stability::DayRecord
+//! [`DayRecord::from_adjustment`]: crate::stability::DayRecord::from_adjustment
+//! [`Review`]: crate::stability::Review
+//! [`Event`]: crate::stability::Event
+//! [`analyse`]: crate::stability::analyse
+//! [`StabilityReport`]: crate::stability::StabilityReport
+//! [`series`]: crate::stability::series
+//! [`render_csv`]: crate::stability::render_csv
+//! [`SeriesError`]: crate::stability::SeriesError
+//! [`recommendation_history`]: crate::stability::recommendation_history
+//! [`recommended_on`]: crate::stability::recommended_on
 
 mod change;
 mod combine;
