@@ -880,3 +880,55 @@ fn a_dgcal_adjustment_result_becomes_a_day_record() {
     assert!((feb18.boresight.kappa.value + 0.1431).abs() < 1e-12);
     assert_eq!(feb18.boresight.kappa.sigma, Some(0.0012));
 }
+
+#[test]
+fn the_report_carries_the_api_v1_keys() {
+    let mut days = paper_days();
+    days.push(DayRecord {
+        boresight_rad: [f64::NAN, 0.0, 0.0],
+        day: date("2001-03-30"),
+        ..days[0].clone()
+    });
+    let report = analyse(&days, &exclude_3_4_5(), &[], &StabilityOptions::default());
+    let v = serde_json::to_value(&report).unwrap();
+    assert_eq!(v["installation"], "rmk-top30");
+    assert_eq!(v["angle_unit"], "gon");
+    assert_eq!(
+        v["days"].as_array().unwrap().len(),
+        8,
+        "the non-finite record is ignored"
+    );
+    let d = &v["days"][3];
+    assert_eq!(d["day"], "2001-02-18");
+    assert_eq!(d["flights"], serde_json::json!(["10+11"]));
+    assert!(d["boresight"]["kappa"]["value"].is_f64());
+    assert!(
+        d["boresight"]["kappa"].get("sigma").is_none(),
+        "σ? is absent where unknown"
+    );
+    assert!(d["eo_std_position_m"].is_array() && d["eo_std_attitude"].is_array());
+    for key in ["kind", "parameter", "statistic", "threshold", "message"] {
+        assert!(d["flags"][0].get(key).is_some(), "flag key {key}");
+    }
+    assert_eq!(d["flags"][0]["kind"], "gnss_ins_quality");
+    assert_eq!(d["excluded"], true);
+    assert_eq!(d["review"]["excluded"], true);
+    for part in ["all", "accepted"] {
+        for key in ["n", "mean", "std_sample", "std_population"] {
+            assert!(
+                v["summary"][part].get(key).is_some(),
+                "summary.{part}.{key}"
+            );
+        }
+    }
+    assert!(v["recommended"]["boresight"]["omega"]["sigma"].is_f64());
+    assert_eq!(v["recommended"]["days"].as_array().unwrap().len(), 5);
+    for key in ["day", "n", "mean", "std_sample"] {
+        assert!(v["rolling"][0].get(key).is_some(), "rolling.{key}");
+    }
+    assert_eq!(v["dg_forecast"][0]["day"], "2001-01-29");
+    assert_eq!(
+        v["dg_forecast"][0]["rms_m"],
+        serde_json::json!([0.174, 0.091, 0.536])
+    );
+}

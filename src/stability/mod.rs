@@ -146,6 +146,15 @@ impl<'r> Analysis<'r> {
         let selected: Vec<&DayRecord> = records
             .iter()
             .filter(|r| r.installation == installation && in_range(r.day))
+            .filter(|r| {
+                // A non-finite boresight would poison every statistic; callers validate, this
+                // is the last guard.
+                let finite = r.boresight_rad.iter().all(|v| v.is_finite());
+                if !finite {
+                    tracing::warn!(stability.day = %r.day, stability.source = %r.source, "non-finite boresight ignored");
+                }
+                finite
+            })
             .collect();
         let days = combine_days(&selected);
 
