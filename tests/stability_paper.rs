@@ -166,6 +166,7 @@ fn excluding_days_3_to_5_by_review_reproduces_the_paper() {
         assert!((angle.value - mean[i]).abs() < 1e-12);
         assert!((angle.sigma.unwrap() - sample[i] / 5f64.sqrt()).abs() < 1e-12);
     }
+    assert!(day(&report, "2001-02-21").flags.is_empty());
     let reviewed = day(&report, "2001-02-05");
     assert!(reviewed.excluded);
     assert_eq!(reviewed.review.as_ref().unwrap().reviewer, "mcramer");

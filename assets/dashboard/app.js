@@ -459,7 +459,7 @@ async function showInstallations() {
   ul.replaceChildren();
   for (const item of list) {
     const li = el("li");
-    const a = el("a", { href: `#/installation/${encodeURIComponent(item.installation)}` + (demoMode ? "" : "") });
+    const a = el("a", { href: `#/installation/${encodeURIComponent(item.installation)}` });
     a.appendChild(el("div", { class: "id" }, item.installation));
     a.appendChild(el("div", { class: "description" }, item.description || ""));
     li.appendChild(a);
