@@ -13,13 +13,15 @@ fn ten_years() -> (Vec<DayRecord>, Vec<Event>) {
         .map(|k| {
             // Deterministic pseudo-noise of a few mgon on each angle.
             let t = k as f64;
-            let noise = [(t * 0.731).sin(), (t * 1.377).cos(), (t * 2.113).sin()].map(|v| v * 0.004);
+            let noise =
+                [(t * 0.731).sin(), (t * 1.377).cos(), (t * 2.113).sin()].map(|v| v * 0.004);
             DayRecord {
                 installation: "bench".into(),
                 day: start + Days::new(k),
                 flight_id: Some(format!("f{k}")),
                 source: "dgcal".into(),
-                boresight_rad: [0.4859 + noise[0], 0.0628 + noise[1], -0.1294 + noise[2]].map(|v| v * gon),
+                boresight_rad: [0.4859 + noise[0], 0.0628 + noise[1], -0.1294 + noise[2]]
+                    .map(|v| v * gon),
                 boresight_sigma_rad: Some([0.002 * gon; 3]),
                 eo_std_position_m: Some([0.18 + 0.02 * noise[0], 0.2, 0.12]),
                 eo_std_attitude_rad: Some([0.005 * gon, 0.0055 * gon, (0.008 + noise[2]) * gon]),
