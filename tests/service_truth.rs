@@ -1,8 +1,5 @@
 //! The service end to end on a simulated calibration day: the boresight it serves lies within
 //! 3σ of the simulation's truth.
-//!
-//! Needs the simulator (`dgcal simulate`) and the engine; until both are on this branch the
-//! test is ignored. Run it with `cargo test --test service_truth -- --ignored`.
 
 mod service_support;
 
@@ -12,7 +9,6 @@ use serde_json::Value;
 use service_support::TestServer;
 
 #[tokio::test]
-#[ignore = "needs simulate + engine"]
 async fn served_boresight_is_within_three_sigma_of_the_simulated_truth() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("days");
