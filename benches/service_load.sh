@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Service benchmark (issue 3, "Performance"): ingest throughput, end-to-end adjusted flights per
+# second, and read latency under load, with wrk against a release build on loopback.
+#
+#   bash benches/service_load.sh            # needs wrk (apt-get install wrk)
+#
+# Every request goes to 127.0.0.1 only; each wrk run is bounded in time.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+command -v wrk >/dev/null || { echo "wrk is required: apt-get install wrk" >&2; exit 1; }
+cargo build --release --quiet
+BIN=target/release/dgcal
+WORK=$(mktemp -d)
+PORT=${PORT:-18080}
+trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$WORK"' EXIT
+
+"$BIN" simulate --scenario paper --days 1 --seed 1 --out "$WORK/sim" >/dev/null
+DOC=$(ls "$WORK"/sim/*.flight.json | head -1)
+INST=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['installation'])" "$DOC")
+# A template whose flight_id wrk replaces by a counter: every post is a new flight.
+python3 - "$DOC" "$WORK/template.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1])); d["flight_id"] = "__ID__"
+open(sys.argv[2], "w").write(json.dumps(d))
+PY
+cat > "$WORK/post.lua" <<LUA
+local f = io.open("$WORK/template.json"); local body = f:read("*a"); f:close()
+local counter = 0
+request = function()
+  counter = counter + 1
+  local id = string.format("bench-%d-%d", math.random(1, 1000000000), counter)
+  return wrk.format("POST", "/v1/installations/$INST/flights", {["Content-Type"] = "application/json"}, (body:gsub("__ID__", id)))
+end
+LUA
+
+serve() {
+    DGCAL_START_WORKERS=$1 "$BIN" serve --listen 127.0.0.1:$PORT --database "sqlite://$WORK/bench.sqlite3" >"$WORK/serve.log" 2>&1 &
+    for _ in $(seq 100); do curl -sf "http://127.0.0.1:$PORT/healthz" >/dev/null && return; sleep 0.1; done
+    echo "server did not start" >&2; cat "$WORK/serve.log" >&2; exit 1
+}
+
+echo "== ingest (workers off): acknowledged posts per second, 2 threads, 8 connections, 10 s"
+serve false
+wrk -t2 -c8 -d10s --latency -s "$WORK/post.lua" "http://127.0.0.1:$PORT" | sed -n '1,20p'
+kill %1; wait %1 2>/dev/null || true
+
+QUEUED=$(sqlite3 "$WORK/bench.sqlite3" "select count(*) from jobs where state = 'queued'")
+echo "== end to end: $QUEUED queued flights adjusted by the worker pool (2 cores)"
+START=$(date +%s.%N)
+serve true
+while [ "$(sqlite3 "$WORK/bench.sqlite3" "select count(*) from jobs where state in ('queued','running')")" != 0 ]; do sleep 0.5; done
+END=$(date +%s.%N)
+python3 -c "import sys; n, t = int(sys.argv[1]), float(sys.argv[3]) - float(sys.argv[2]); print(f'{n} flights in {t:.1f} s: {n / t:.0f} flights/s')" "$QUEUED" "$START" "$END"
+
+FLIGHT=$(sqlite3 "$WORK/bench.sqlite3" "select flight_id from flights limit 1")
+echo "== result reads: GET .../flights/$FLIGHT/result, 2 threads, 16 connections, 10 s"
+wrk -t2 -c16 -d10s --latency "http://127.0.0.1:$PORT/v1/installations/$INST/flights/$FLIGHT/result" | sed -n '1,20p'
+if curl -sf "http://127.0.0.1:$PORT/v1/installations/$INST/stability" >/dev/null; then
+    echo "== stability report reads: GET .../stability, 2 threads, 16 connections, 10 s"
+    wrk -t2 -c16 -d10s --latency "http://127.0.0.1:$PORT/v1/installations/$INST/stability" | sed -n '1,20p'
+fi
