@@ -108,8 +108,9 @@ pub enum SolverKind {
 /// How to solve; every default is the one the adjustment uses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverOptions {
-    /// Largest n factored densely when `kind` is `None`. Default 300: measured crossover of the
-    /// 10-strip pattern (`benches/linear_solver.rs`), where both backends take ~1 ms.
+    /// Largest n factored densely when `kind` is `None`. Default 250: measured crossover on
+    /// the 2-strip pattern of `benches/linear_solver.rs` (n = 224: dense 0.41 ms, sparse
+    /// 0.40 ms factor + solve; n = 100: dense 0.065 ms, sparse 0.15 ms).
     pub dense_max_dim: usize,
     /// Force a backend instead of choosing by `dense_max_dim`.
     pub kind: Option<SolverKind>,
@@ -121,7 +122,7 @@ pub struct SolverOptions {
 impl Default for SolverOptions {
     fn default() -> Self {
         Self {
-            dense_max_dim: 300,
+            dense_max_dim: 250,
             kind: None,
             pivot_tolerance: 1e-12,
         }
@@ -131,7 +132,7 @@ impl Default for SolverOptions {
 #[derive(Debug)]
 enum Backend {
     Dense(DenseCholesky),
-    Sparse(SparseCholesky),
+    Sparse(Box<SparseCholesky>),
 }
 
 /// Cholesky solver of a symmetric positive definite matrix on a fixed [`SparsePattern`].
@@ -160,7 +161,7 @@ impl SpdSolver {
         let backend = match kind {
             SolverKind::Dense => Backend::Dense(DenseCholesky::new(pattern.dim())),
             SolverKind::Sparse if pattern.dim() == 0 => Backend::Dense(DenseCholesky::new(0)),
-            SolverKind::Sparse => Backend::Sparse(SparseCholesky::new(pattern)?),
+            SolverKind::Sparse => Backend::Sparse(Box::new(SparseCholesky::new(pattern)?)),
         };
         Ok(Self {
             pattern: pattern.clone(),
@@ -203,7 +204,7 @@ impl SpdSolver {
         let mut nonpositive = Vec::new();
         for j in 0..self.pattern.dim() {
             let slots = col_ptr[j]..col_ptr[j + 1];
-            if let Some(_) = values[slots.clone()].iter().find(|v| !v.is_finite()) {
+            if values[slots.clone()].iter().any(|v| !v.is_finite()) {
                 return Err(LinearSolverError::NonFinite { column: j });
             }
             let diagonal = values[slots.start];

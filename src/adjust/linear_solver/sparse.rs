@@ -234,9 +234,9 @@ impl SparseCholesky {
                 let k_rows = k_width + k_node.pattern().len();
                 let run_end = a + rows_p[a..].partition_point(|&r| r < k_end);
                 shared_rows.clear();
-                for r in k_begin..k_end {
-                    if position[r] != NONE {
-                        shared_rows.push((r - k_begin, position[r]));
+                for (local, &pos) in position[k_begin..k_end].iter().enumerate() {
+                    if pos != NONE {
+                        shared_rows.push((local, pos));
                     }
                 }
                 for (t, &r) in k_node.pattern().iter().enumerate() {

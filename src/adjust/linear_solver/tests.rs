@@ -367,7 +367,7 @@ fn block_pattern_addresses_every_entry_of_every_block() {
     assert_eq!(pattern.nnz(), 18);
     assert!(blocks.pair(2, 1).is_none() && blocks.pair(0, 1).is_none());
     assert_eq!(
-        blocks.add_block_at(&mut vec![0.0; 18], 2, 1, &[0.0; 3]),
+        blocks.add_block_at(&mut [0.0; 18], 2, 1, &[0.0; 3]),
         Err(LinearSolverError::BlockNotInPattern { bi: 2, bj: 1 })
     );
 
