@@ -19,8 +19,5 @@ use crate::flight::Flight;
 /// Adjusts one flight and computes its whole product (api-v1.md, "Adjustment result").
 pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     let _ = flight;
-    Err(AdjustError::Unsupported {
-        pointer: None,
-        message: "the engine is being built".into(),
-    })
+    Err(AdjustError::Unsupported { pointer: None, message: "the engine is being built".into() })
 }
