@@ -441,3 +441,11 @@ fn mismatched_lengths_are_errors_not_panics() {
     ));
     assert!(SparsePattern::from_entries(2, [(2, 0)]).is_err());
 }
+
+#[test]
+fn solver_and_pattern_can_move_to_a_worker_thread() {
+    fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<SpdSolver>();
+    assert_send_sync::<BlockPattern>();
+    assert_send_sync::<LinearSolverError>();
+}
