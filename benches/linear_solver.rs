@@ -79,6 +79,9 @@ fn bench_case(c: &mut Criterion, name: &str, blocks: &BlockPattern, kinds: &[Sol
             b.iter(|| SpdSolver::new(black_box(pattern), options).expect("analysis"))
         });
         let mut solver = SpdSolver::new(pattern, options).expect("analysis");
+        group.bench_function(BenchmarkId::new("factor", &label), |b| {
+            b.iter(|| solver.factor(black_box(&values)).expect("SPD"))
+        });
         group.bench_function(BenchmarkId::new("factor_solve", &label), |b| {
             b.iter(|| {
                 solver.factor(black_box(&values)).expect("SPD");
