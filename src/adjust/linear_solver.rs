@@ -109,8 +109,9 @@ pub enum SolverKind {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverOptions {
     /// Largest n factored densely when `kind` is `None`. Default 250: measured crossover on
-    /// the 2-strip pattern of `benches/linear_solver.rs` (n = 224: dense 0.41 ms, sparse
-    /// 0.40 ms factor + solve; n = 100: dense 0.065 ms, sparse 0.15 ms).
+    /// the 2-strip pattern of `benches/linear_solver.rs` (factor + solve, n = 224: dense and
+    /// sparse both 0.31 ms; n = 100: dense 0.048 ms, sparse 0.075 ms; n = 320: dense
+    /// 0.72 ms, sparse 0.47 ms).
     pub dense_max_dim: usize,
     /// Force a backend instead of choosing by `dense_max_dim`.
     pub kind: Option<SolverKind>,

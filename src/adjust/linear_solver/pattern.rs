@@ -258,6 +258,10 @@ impl BlockPattern {
     /// matrix into `values`. For a diagonal block only its lower triangle is read.
     ///
     /// The hot loop of the reduced-system assembly: one contiguous slice addition per column.
+    ///
+    /// # Panics
+    /// If `block` is shorter than rows × columns of the pair (a caller bug; blocks are
+    /// fixed-size), or `values` is not a values vector of this pattern.
     #[inline]
     pub fn add_block(&self, values: &mut [f64], id: BlockPairId, block: &[f64]) {
         let (bi, bj) = self.pair_blocks(id);
