@@ -108,8 +108,10 @@ pub enum SolverKind {
 /// How to solve; every default is the one the adjustment uses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverOptions {
-    /// Largest n factored densely when `kind` is `None`. Default 300: measured crossover of the
-    /// 10-strip pattern (`benches/linear_solver.rs`), where both backends take ~1 ms.
+    /// Largest n factored densely when `kind` is `None`. Default 250: measured crossover on
+    /// the 2-strip pattern of `benches/linear_solver.rs` (factor + solve, n = 224: dense and
+    /// sparse both 0.31 ms; n = 100: dense 0.048 ms, sparse 0.075 ms; n = 320: dense
+    /// 0.72 ms, sparse 0.47 ms).
     pub dense_max_dim: usize,
     /// Force a backend instead of choosing by `dense_max_dim`.
     pub kind: Option<SolverKind>,
@@ -121,7 +123,7 @@ pub struct SolverOptions {
 impl Default for SolverOptions {
     fn default() -> Self {
         Self {
-            dense_max_dim: 300,
+            dense_max_dim: 250,
             kind: None,
             pivot_tolerance: 1e-12,
         }
@@ -131,7 +133,7 @@ impl Default for SolverOptions {
 #[derive(Debug)]
 enum Backend {
     Dense(DenseCholesky),
-    Sparse(SparseCholesky),
+    Sparse(Box<SparseCholesky>),
 }
 
 /// Cholesky solver of a symmetric positive definite matrix on a fixed [`SparsePattern`].
@@ -160,7 +162,7 @@ impl SpdSolver {
         let backend = match kind {
             SolverKind::Dense => Backend::Dense(DenseCholesky::new(pattern.dim())),
             SolverKind::Sparse if pattern.dim() == 0 => Backend::Dense(DenseCholesky::new(0)),
-            SolverKind::Sparse => Backend::Sparse(SparseCholesky::new(pattern)?),
+            SolverKind::Sparse => Backend::Sparse(Box::new(SparseCholesky::new(pattern)?)),
         };
         Ok(Self {
             pattern: pattern.clone(),
@@ -203,7 +205,7 @@ impl SpdSolver {
         let mut nonpositive = Vec::new();
         for j in 0..self.pattern.dim() {
             let slots = col_ptr[j]..col_ptr[j + 1];
-            if let Some(_) = values[slots.clone()].iter().find(|v| !v.is_finite()) {
+            if values[slots.clone()].iter().any(|v| !v.is_finite()) {
                 return Err(LinearSolverError::NonFinite { column: j });
             }
             let diagonal = values[slots.start];

@@ -367,7 +367,7 @@ fn block_pattern_addresses_every_entry_of_every_block() {
     assert_eq!(pattern.nnz(), 18);
     assert!(blocks.pair(2, 1).is_none() && blocks.pair(0, 1).is_none());
     assert_eq!(
-        blocks.add_block_at(&mut vec![0.0; 18], 2, 1, &[0.0; 3]),
+        blocks.add_block_at(&mut [0.0; 18], 2, 1, &[0.0; 3]),
         Err(LinearSolverError::BlockNotInPattern { bi: 2, bj: 1 })
     );
 
@@ -440,4 +440,12 @@ fn mismatched_lengths_are_errors_not_panics() {
         Err(LinearSolverError::DimensionMismatch { .. })
     ));
     assert!(SparsePattern::from_entries(2, [(2, 0)]).is_err());
+}
+
+#[test]
+fn solver_and_pattern_can_move_to_a_worker_thread() {
+    fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<SpdSolver>();
+    assert_send_sync::<BlockPattern>();
+    assert_send_sync::<LinearSolverError>();
 }
