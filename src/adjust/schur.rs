@@ -58,7 +58,8 @@ impl ReducedSystem {
         }
     }
 
-    /// The full symmetric matrix (small systems, statistics, tests).
+    /// The full symmetric matrix (tests and diagnosis).
+    #[cfg(test)]
     pub fn to_dense(&self) -> DMatrix<f64> {
         let n = self.dimension();
         let m6 = 6 * self.n_exposures;

@@ -3,7 +3,7 @@
 //! (Q_pp = V⁻¹ + V⁻¹ Wᵀ Q_cc W V⁻¹); redundancy numbers rᵢ = 1 − (J Qxx Jᵀ)ᵢᵢ of the whitened
 //! observations; normalized residuals wᵢ = vᵢ / √(rᵢ) (Baarda, a priori σ0 = 1).
 
-use nalgebra::{DMatrix, Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 use super::evaluate::{PriorRow, State, frames, image_row, prior_rows};
 use super::problem::{GROUP_IMAGE, Problem};
