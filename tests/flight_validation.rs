@@ -72,7 +72,8 @@ fn wrong_types_and_missing_fields_name_their_place() {
 
 #[test]
 fn semantic_rules() {
-    let cases: Vec<(Box<dyn Fn(&mut Value)>, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut Value)>;
+    let cases: Vec<(Edit, &str)> = vec![
         (Box::new(|d| d["format"] = json!("dgcal.flight/2")), "/format"),
         (Box::new(|d| d["day"] = json!("2001-02-30")), "/day"),
         (Box::new(|d| d["camera"]["focal_length_mm"] = json!(-1.0)), "/camera/focal_length_mm"),

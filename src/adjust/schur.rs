@@ -58,25 +58,6 @@ impl ReducedSystem {
         }
     }
 
-    /// The full symmetric matrix (tests and diagnosis).
-    #[cfg(test)]
-    pub fn to_dense(&self) -> DMatrix<f64> {
-        let n = self.dimension();
-        let m6 = 6 * self.n_exposures;
-        let mut s = DMatrix::zeros(n, n);
-        for (&(e1, e2), &k) in self.pattern.iter() {
-            let b = &self.blocks[k];
-            s.view_mut((6 * e1, 6 * e2), (6, 6)).copy_from(b);
-            if e1 != e2 {
-                s.view_mut((6 * e2, 6 * e1), (6, 6)).copy_from(&b.transpose());
-            }
-        }
-        s.view_mut((m6, 0), (self.n_globals, m6)).copy_from(&self.border);
-        s.view_mut((0, m6), (m6, self.n_globals)).copy_from(&self.border.transpose());
-        s.view_mut((m6, m6), (self.n_globals, self.n_globals)).copy_from(&self.global);
-        s
-    }
-
     /// The diagonal of the reduced matrix.
     pub fn diagonal(&self) -> DVector<f64> {
         let mut d = DVector::zeros(self.dimension());

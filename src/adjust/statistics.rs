@@ -25,7 +25,6 @@ pub struct ObservationStatistic {
     pub group: usize,
     /// Image observation index, or the exposure / point of a prior.
     pub observation: Option<usize>,
-    pub exposure: Option<usize>,
     pub point: Option<usize>,
     /// Whitened residuals v/σ (2 for image, 3 for priors).
     pub v: Vec<f64>,
@@ -138,7 +137,6 @@ pub fn observation_statistics(problem: &Problem, state: &State, solution: &Solut
             out.push(ObservationStatistic {
                 group: GROUP_IMAGE,
                 observation: Some(i),
-                exposure: Some(e),
                 point: Some(j),
                 v: vec![row.r.x, row.r.y],
                 redundancy: vec![1.0 - m[(0, 0)], 1.0 - m[(1, 1)]],
@@ -175,7 +173,6 @@ fn prior_statistic(row: &PriorRow, problem: &Problem, q: &Cofactors, m6: usize, 
     ObservationStatistic {
         group: row.group,
         observation: None,
-        exposure: row.exposure,
         point: row.point,
         v: row.r.iter().copied().collect(),
         redundancy: (0..3).map(|a| 1.0 - m[(a, a)]).collect(),
