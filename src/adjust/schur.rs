@@ -159,14 +159,21 @@ pub fn assemble(
     }
 
     // Image observations point by point, eliminating each point as soon as it is complete.
+    // Every image row has the same image globals (boresight, self-calibration) in the same
+    // order: accumulate their normal block by slot and map it to columns once at the end.
     let frames = frames(problem, state);
+    let mut img_globals: Vec<usize> = problem.boresight.map(|b| vec![b, b + 1, b + 2]).unwrap_or_default();
+    img_globals.extend((0..problem.self_calibration.len()).map(|t| problem.self_calibration_start + t));
+    let img_cols: Vec<Option<usize>> = img_globals.iter().map(|g| cols[*g]).collect();
+    let k = img_globals.len();
+    let mut gg = vec![0.0; k * k];
     let mut blocks: Vec<Option<PointBlock>> = vec![None; n_points];
     for j in 0..n_points {
         if !problem.point_active(j) {
             continue;
         }
         let mut w_exposures = Vec::new();
-        let mut w_glob: Vec<(usize, nalgebra::RowVector3<f64>)> = Vec::new();
+        let mut wg_acc = [nalgebra::RowVector3::zeros(); super::evaluate::MAX_IMAGE_GLOBALS];
         for &i in &problem.point_observations[j] {
             if problem.removed[i] {
                 continue;
@@ -184,26 +191,33 @@ pub fn assemble(
                 sys.rhs[6 * e + a] -= g[a];
             }
             w_exposures.push((e, je.transpose() * jp));
-            for (gi, jg) in &row.j_globals[..row.n_globals] {
-                let Some(c) = cols[*gi] else { continue };
+            debug_assert_eq!(row.n_globals, k);
+            for s in 0..k {
+                let jg = &row.j_globals[s].1;
+                for t in 0..=s {
+                    gg[s * k + t] += jg.dot(&row.j_globals[t].1);
+                }
+                let Some(c) = img_cols[s] else { continue };
                 let cross = jg.transpose() * je;
                 for a in 0..6 {
                     sys.border[(c, 6 * e + a)] += cross[a];
                 }
                 sys.rhs[m6 + c] -= jg.dot(&row.r);
-                for (gk, jk) in &row.j_globals[..row.n_globals] {
-                    if let Some(ck) = cols[*gk] {
-                        sys.global[(c, ck)] += jg.dot(jk);
-                    }
-                }
-                let wg = jg.transpose() * jp;
-                match w_glob.iter_mut().find(|(cc, _)| *cc == c) {
-                    Some((_, acc)) => *acc += wg,
-                    None => w_glob.push((c, wg)),
+                wg_acc[s] += jg.transpose() * jp;
+            }
+        }
+        let w_glob = (0..k).filter_map(|s| img_cols[s].map(|c| (c, wg_acc[s]))).collect();
+        blocks[j] = Some(PointBlock { v: v[j], v_inv: Matrix3::zeros(), bp: bp[j], w_exposures, w_globals: w_glob });
+    }
+    for s in 0..k {
+        for t in 0..=s {
+            if let (Some(cs), Some(ct)) = (img_cols[s], img_cols[t]) {
+                sys.global[(cs, ct)] += gg[s * k + t];
+                if s != t {
+                    sys.global[(ct, cs)] += gg[s * k + t];
                 }
             }
         }
-        blocks[j] = Some(PointBlock { v: v[j], v_inv: Matrix3::zeros(), bp: bp[j], w_exposures, w_globals: w_glob });
     }
 
     // Damping on the camera side (the points' is applied before their inversion below).
