@@ -73,12 +73,15 @@ pub fn cofactors(solution: &Solution, n_exposures: usize) -> Result<Cofactors, s
         .iter()
         .map(|b| {
             b.as_ref().map(|b| {
+                // Z = Wᵀ Q_cc W, as Σ_a w_aᵀ t_aᵀ with t_a = Σ_b Q[a, b] w_bᵀ.
                 let cols = point_columns(b, m6);
                 let mut z = Matrix3::zeros();
                 for (ca, wa) in &cols {
+                    let mut t = Vector3::zeros();
                     for (cb, wb) in &cols {
-                        z += wa.transpose() * wb * camera[(*ca, *cb)];
+                        t += wb.transpose() * camera[(*ca, *cb)];
                     }
+                    z += wa.transpose() * t.transpose();
                 }
                 b.v_inv + b.v_inv * z * b.v_inv
             })
