@@ -21,7 +21,9 @@ fn paper_flight() -> Flight {
 fn paper_block(c: &mut Criterion) {
     let flight = paper_flight();
     adjust(&flight).expect("paper block adjusts");
-    c.bench_function("paper_block_whole_product", |b| b.iter(|| adjust(std::hint::black_box(&flight)).unwrap()));
+    c.bench_function("paper_block_whole_product", |b| {
+        b.iter(|| adjust(std::hint::black_box(&flight)).unwrap())
+    });
 }
 
 fn large_block(c: &mut Criterion) {
@@ -29,7 +31,9 @@ fn large_block(c: &mut Criterion) {
     let flight = validate_document(&sim.document, &Default::default()).unwrap();
     let mut group = c.benchmark_group("block_1000_images");
     group.sample_size(10);
-    group.bench_function("to_convergence", |b| b.iter(|| dgcal::adjust::solve_only(std::hint::black_box(&flight)).unwrap()));
+    group.bench_function("to_convergence", |b| {
+        b.iter(|| dgcal::adjust::solve_only(std::hint::black_box(&flight)).unwrap())
+    });
     group.finish();
 }
 

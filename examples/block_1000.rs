@@ -13,7 +13,11 @@ use dgcal::simulate::{BlockOptions, block};
 fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM")).and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
@@ -22,7 +26,14 @@ fn main() {
     let strips = args.next().and_then(|a| a.parse().ok()).unwrap_or(10);
     let images = args.next().and_then(|a| a.parse().ok()).unwrap_or(100);
     let t = Instant::now();
-    let sim = block(&BlockOptions { strips, images_per_strip: images, ..Default::default() }, 7);
+    let sim = block(
+        &BlockOptions {
+            strips,
+            images_per_strip: images,
+            ..Default::default()
+        },
+        7,
+    );
     let flight = validate_document(&sim.document, &Default::default()).expect("valid");
     let t_sim = t.elapsed().as_secs_f64();
     let t = Instant::now();

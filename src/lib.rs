@@ -1,25 +1,25 @@
 //! dgcal: long-term monitoring of GNSS/INS camera system calibration for direct
 //! georeferencing (Cramer & Stallmann). Modules in reading order:
 
-/// The input document `dgcal.flight/1`: types, validation with JSON pointers, units.
-pub mod flight;
 /// The photogrammetric core: model, solver, statistics. Knows nothing of HTTP or SQL.
 pub mod adjust;
-/// Flight simulator: scenarios with known truth (the seed paper's calibration days, big blocks).
-pub mod simulate;
-/// Long-term stability: daily series, robust statistics, flags, recommended calibration.
-pub mod stability;
-/// Typed, layered configuration: config/default.toml → file → DGCAL_… environment.
-pub mod settings;
-/// The tracing subscriber and span helpers.
-pub mod telemetry;
-/// Persistence behind one interface (SQLite now, PostgreSQL later).
-pub mod store;
-/// The durable job queue and its worker pool.
-pub mod queue;
-/// The HTTP API: router, one file per resource, the one ApiError.
-pub mod http;
 /// The buildable service: API and workers side by side.
 pub mod app;
 /// The `dgcal` command line.
 pub mod cli;
+/// The input document `dgcal.flight/1`: types, validation with JSON pointers, units.
+pub mod flight;
+/// The HTTP API: router, one file per resource, the one ApiError.
+pub mod http;
+/// The durable job queue and its worker pool.
+pub mod queue;
+/// Typed, layered configuration: config/default.toml → file → DGCAL_… environment.
+pub mod settings;
+/// Flight simulator: scenarios with known truth (the seed paper's calibration days, big blocks).
+pub mod simulate;
+/// Long-term stability: daily series, robust statistics, flags, recommended calibration.
+pub mod stability;
+/// Persistence behind one interface (SQLite now, PostgreSQL later).
+pub mod store;
+/// The tracing subscriber and span helpers.
+pub mod telemetry;

@@ -8,13 +8,23 @@ fn bin() -> Command {
 }
 
 fn sxb(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/external/sxb").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/external/sxb")
+        .join(name)
 }
 
 #[test]
 fn single_flight_to_stdout() {
-    let out = bin().args(["adjust"]).arg(sxb("sxb-w-op0.flight.json")).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = bin()
+        .args(["adjust"])
+        .arg(sxb("sxb-w-op0.flight.json"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["flight_id"], "sxb-w-op0");
     assert_eq!(v["redundancy"], 64);
@@ -24,13 +34,28 @@ fn single_flight_to_stdout() {
 fn batch_writes_one_result_per_flight() {
     let input = tempfile::tempdir().unwrap();
     for v in ["w-op0", "check"] {
-        std::fs::copy(sxb(&format!("sxb-{v}.flight.json")), input.path().join(format!("sxb-{v}.flight.json"))).unwrap();
+        std::fs::copy(
+            sxb(&format!("sxb-{v}.flight.json")),
+            input.path().join(format!("sxb-{v}.flight.json")),
+        )
+        .unwrap();
     }
     let out_dir = tempfile::tempdir().unwrap();
-    let out = bin().arg("adjust").arg(input.path()).arg("--out").arg(out_dir.path()).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = bin()
+        .arg("adjust")
+        .arg(input.path())
+        .arg("--out")
+        .arg(out_dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     for id in ["sxb-w-op0", "sxb-check"] {
-        let text = std::fs::read_to_string(out_dir.path().join(format!("{id}.result.json"))).unwrap();
+        let text =
+            std::fs::read_to_string(out_dir.path().join(format!("{id}.result.json"))).unwrap();
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert_eq!(v["flight_id"], id);
     }
@@ -40,7 +65,8 @@ fn batch_writes_one_result_per_flight() {
 fn a_refused_flight_exits_non_zero_with_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.json");
-    let mut doc: serde_json::Value = serde_json::from_slice(&std::fs::read(sxb("sxb-w-op0.flight.json")).unwrap()).unwrap();
+    let mut doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sxb("sxb-w-op0.flight.json")).unwrap()).unwrap();
     doc["observations"][3]["exposure"] = serde_json::json!("nope");
     std::fs::write(&bad, serde_json::to_vec(&doc).unwrap()).unwrap();
     let out = bin().arg("adjust").arg(&bad).output().unwrap();
@@ -54,7 +80,12 @@ fn a_refused_flight_exits_non_zero_with_one_line() {
 fn overrides_from_the_command_line_apply() {
     // Brown self-calibration on SXB: five images, no GNSS: the override must reach the engine
     // (refused or adjusted, never silently ignored).
-    let out = bin().arg("adjust").arg(sxb("sxb-wsmart.flight.json")).args(["--self-calibration", "ebner12,brown"]).output().unwrap();
+    let out = bin()
+        .arg("adjust")
+        .arg(sxb("sxb-wsmart.flight.json"))
+        .args(["--self-calibration", "ebner12,brown"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("self-calibration"));
 }

@@ -27,9 +27,16 @@ fn check(variant: &str) {
     let dbat = &reference["sources"]["dbat"];
     let s0 = dbat["sigma0"]["value"].as_f64().unwrap();
     let r = dbat["redundancy"]["value"].as_i64().unwrap();
-    assert_eq!(result["redundancy"].as_i64().unwrap(), r, "{variant}: redundancy");
+    assert_eq!(
+        result["redundancy"].as_i64().unwrap(),
+        r,
+        "{variant}: redundancy"
+    );
     let mine = result["sigma0"].as_f64().unwrap();
-    assert!((mine / s0 - 1.0).abs() < 0.01, "{variant}: σ0 {mine} vs DBAT {s0}");
+    assert!(
+        (mine / s0 - 1.0).abs() < 0.01,
+        "{variant}: σ0 {mine} vs DBAT {s0}"
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("result.json");
@@ -42,7 +49,10 @@ fn check(variant: &str) {
         .output()
         .expect("python3 runs check.py");
     let text = String::from_utf8_lossy(&status.stdout);
-    assert!(status.status.success(), "{variant}: check.py failed:\n{text}");
+    assert!(
+        status.status.success(),
+        "{variant}: check.py failed:\n{text}"
+    );
     assert!(text.contains("PASS"), "{text}");
 }
 
@@ -65,10 +75,22 @@ fn sxb_prior_eo_matches_dbat() {
 fn sxb_check_points_match_dbat() {
     check("check");
     let result = adjust_variant("check");
-    let points = result["check_points"]["integrated"]["points"].as_array().unwrap();
+    let points = result["check_points"]["integrated"]["points"]
+        .as_array()
+        .unwrap();
     assert_eq!(points.len(), 2);
     // DBAT: 351 differs by +0.167/+0.008/−0.459 m.
     let p351 = points.iter().find(|p| p["id"] == "351").unwrap();
-    let d: Vec<f64> = p351["d_m"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-    assert!((d[0] - 0.167).abs() < 0.002 && (d[1] - 0.008).abs() < 0.002 && (d[2] + 0.459).abs() < 0.002, "{d:?}");
+    let d: Vec<f64> = p351["d_m"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        (d[0] - 0.167).abs() < 0.002
+            && (d[1] - 0.008).abs() < 0.002
+            && (d[2] + 0.459).abs() < 0.002,
+        "{d:?}"
+    );
 }

@@ -32,14 +32,16 @@ async function getJson(url) {
 }
 
 async function demo() {
-  if (!state.demo) state.demo = await getJson("demo.json");
+  if (!state.demo) state.demo = await getJson("/dashboard/demo.json");
   return state.demo;
 }
 
 const api = {
   async installations() {
     if (demoMode) return (await demo()).installations;
-    return getJson("/v1/installations");
+    // The service lists {name, settings: {description?}, ...}; the fixture {installation, description}.
+    const list = await getJson("/v1/installations");
+    return list.map((i) => ({ installation: i.name, description: (i.settings || {}).description || "" }));
   },
   async stability(id) {
     if (demoMode) return (await demo()).reports[id];
@@ -500,7 +502,10 @@ function render() {
 
 async function route() {
   document.body.dataset.ready = "false";
-  const match = location.hash.match(/^#\/installation\/(.+)$/);
+  // `#/installation/ID`, or a link `?installation=ID` (bookmarks, the headless test).
+  const match = location.hash.match(/^#\/installation\/(.+)$/)
+    || (!location.hash && new URLSearchParams(location.search).has("installation")
+      ? [null, encodeURIComponent(new URLSearchParams(location.search).get("installation"))] : null);
   try {
     if (match) await showInstallation(decodeURIComponent(match[1]));
     else { await showInstallations(); document.body.dataset.ready = "true"; }

@@ -13,10 +13,16 @@ use crate::flight::{AttitudeOffsetMode, BoresightMode, SelfCalibrationSet};
 pub fn check(problem: &Problem) -> Result<(), AdjustError> {
     let flight = problem.flight;
     let opts = &flight.options;
-    if let Some(i) = opts.self_calibration.iter().position(|c| c.set == SelfCalibrationSet::Gruen44) {
+    if let Some(i) = opts
+        .self_calibration
+        .iter()
+        .position(|c| c.set == SelfCalibrationSet::Gruen44)
+    {
         return Err(AdjustError::Unsupported {
             pointer: Some(format!("/adjustment/self_calibration/{i}")),
-            message: "the Grün 44-parameter set is not offered by this version; use ebner12 or brown".into(),
+            message:
+                "the Grün 44-parameter set is not offered by this version; use ebner12 or brown"
+                    .into(),
         });
     }
     let deps = linear_dependencies(&problem.self_calibration, flight.camera.format_mm);
@@ -37,11 +43,18 @@ pub fn check(problem: &Problem) -> Result<(), AdjustError> {
         let p = &flight.points[j];
         let kept = list.iter().filter(|i| !problem.removed[**i]).count();
         if !p.is_control() && kept == 1 {
-            let role = if p.is_check() { "check point" } else { "tie point" };
+            let role = if p.is_check() {
+                "check point"
+            } else {
+                "tie point"
+            };
             return Err(AdjustError::undetermined(
                 Some(&format!("/observations/{}", list[0])),
                 vec![format!("point {}", p.id)],
-                format!("{role} {} is seen in one image only; it needs at least two rays", p.id),
+                format!(
+                    "{role} {} is seen in one image only; it needs at least two rays",
+                    p.id
+                ),
             ));
         }
     }
@@ -53,16 +66,24 @@ pub fn check(problem: &Problem) -> Result<(), AdjustError> {
     }
     for (e, exp) in flight.exposures.iter().enumerate() {
         let n = per_exposure[e];
-        let full_prior = problem.uses_gnss_ins() && exp.position.is_some() && exp.attitude_rad.is_some();
+        let full_prior =
+            problem.uses_gnss_ins() && exp.position.is_some() && exp.attitude_rad.is_some();
         if n < 3 && !full_prior {
             return Err(AdjustError::undetermined(
                 Some(&format!("/exposures/{e}")),
                 vec![format!("exposure {}", exp.id)],
-                format!("exposure {} has {n} image observations and no full GNSS/INS orientation; it needs at least 3", exp.id),
+                format!(
+                    "exposure {} has {n} image observations and no full GNSS/INS orientation; it needs at least 3",
+                    exp.id
+                ),
             ));
         }
     }
-    if problem.uses_gnss_ins() && opts.attitude_offsets == AttitudeOffsetMode::StripAll && opts.boresight == BoresightMode::Estimate && problem.strips.len() > 1 {
+    if problem.uses_gnss_ins()
+        && opts.attitude_offsets == AttitudeOffsetMode::StripAll
+        && opts.boresight == BoresightMode::Estimate
+        && problem.strips.len() > 1
+    {
         // The object frame sees Δω, Δφ rotated by each strip's heading: with zero-sum strip offsets
         // they separate only if the strips' unit heading vectors do not cancel (conventions.md).
         let headings = strip_headings(problem);
@@ -70,7 +91,12 @@ pub fn check(problem: &Problem) -> Result<(), AdjustError> {
         if sum.norm() < 0.25 {
             return Err(AdjustError::undetermined(
                 Some("/adjustment/attitude_offsets"),
-                vec!["boresight.omega".into(), "boresight.phi".into(), "u0".into(), "v0".into()],
+                vec![
+                    "boresight.omega".into(),
+                    "boresight.phi".into(),
+                    "u0".into(),
+                    "v0".into(),
+                ],
                 format!(
                     "attitude_offsets 'strip_all' with strips {:?} whose headings cancel cannot separate the boresight's Δω, Δφ from the strip offsets u0, v0; use 'strip' (heading offsets only)",
                     problem.strips
@@ -89,7 +115,12 @@ pub fn check(problem: &Problem) -> Result<(), AdjustError> {
         if spread > 0.5 {
             return Err(AdjustError::undetermined(
                 Some("/adjustment/lever_arm"),
-                vec!["lever_arm.x".into(), "lever_arm.y".into(), "block.a0".into(), "block.b0".into()],
+                vec![
+                    "lever_arm.x".into(),
+                    "lever_arm.y".into(),
+                    "block.a0".into(),
+                    "block.b0".into(),
+                ],
                 "the lever arm cannot be separated from the position offsets: all strips fly the same heading; fly opposite or crossing strips, or drop lever_arm",
             ));
         }
@@ -115,11 +146,16 @@ pub fn strip_headings(problem: &Problem) -> Vec<Vector2<f64>> {
                 }
             }
             // x is the nominal flight direction: heading = κ of the body attitude.
-            let k: Vec<f64> = exps.iter().filter_map(|e| e.attitude_rad.map(|a| a[2])).collect();
+            let k: Vec<f64> = exps
+                .iter()
+                .filter_map(|e| e.attitude_rad.map(|a| a[2]))
+                .collect();
             if k.is_empty() {
                 return Vector2::zeros();
             }
-            let (sx, sy) = k.iter().fold((0.0, 0.0), |(x, y), k| (x + k.cos(), y + k.sin()));
+            let (sx, sy) = k
+                .iter()
+                .fold((0.0, 0.0), |(x, y), k| (x + k.cos(), y + k.sin()));
             Vector2::new(sx, sy).normalize()
         })
         .collect()

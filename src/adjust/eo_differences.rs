@@ -15,13 +15,24 @@ use crate::flight::Flight;
 
 /// Runs the control-only adjustment and compares. `boresight` is the integrated estimate
 /// (radians); `self_calibration` whether to keep the flight's self-calibration terms.
-pub fn eo_differences(flight: &Flight, integrated: &State, integrated_problem: &Problem, boresight: [f64; 3]) -> EoDifferences {
-    if !flight.exposures.iter().any(|e| e.position.is_some() || e.attitude_rad.is_some()) {
+pub fn eo_differences(
+    flight: &Flight,
+    integrated: &State,
+    integrated_problem: &Problem,
+    boresight: [f64; 3],
+) -> EoDifferences {
+    if !flight
+        .exposures
+        .iter()
+        .any(|e| e.position.is_some() || e.attitude_rad.is_some())
+    {
         return unavailable("the flight has no GNSS/INS observations to compare");
     }
     let n_control = flight.points.iter().filter(|p| p.is_control()).count();
     if n_control < 3 {
-        return unavailable(&format!("a control-only adjustment needs at least 3 control points; the flight has {n_control}"));
+        return unavailable(&format!(
+            "a control-only adjustment needs at least 3 control points; the flight has {n_control}"
+        ));
     }
     let with_selfcal = match control_only(flight, integrated, integrated_problem, boresight, true) {
         Ok(s) => Ok(s),
@@ -29,7 +40,11 @@ pub fn eo_differences(flight: &Flight, integrated: &State, integrated_problem: &
     };
     let state = match with_selfcal {
         Ok(s) => s,
-        Err(e) => return unavailable(&format!("the control-only adjustment is not determined: {e}")),
+        Err(e) => {
+            return unavailable(&format!(
+                "the control-only adjustment is not determined: {e}"
+            ));
+        }
     };
     let u = flight.angle_unit.to_rad();
     let mut exposures = Vec::new();
@@ -42,23 +57,45 @@ pub fn eo_differences(flight: &Flight, integrated: &State, integrated_problem: &
             let body_at = state.body[e];
             [0, 1, 2].map(|k| angle_difference(obs[k], body_at[k]) / u)
         });
-        exposures.push(EoDifferenceExposure { id: exp.id.clone(), strip: exp.strip.clone(), time_s: exp.time_s, position_m, attitude });
+        exposures.push(EoDifferenceExposure {
+            id: exp.id.clone(),
+            strip: exp.strip.clone(),
+            time_s: exp.time_s,
+            position_m,
+            attitude,
+        });
     }
     let block = Some(stats(exposures.iter()));
     let mut strips = BTreeMap::new();
     for s in flight.strips() {
         strips.insert(s.clone(), stats(exposures.iter().filter(|x| x.strip == s)));
     }
-    EoDifferences { available: true, reason: None, block, strips, exposures }
+    EoDifferences {
+        available: true,
+        reason: None,
+        block,
+        strips,
+        exposures,
+    }
 }
 
 fn unavailable(reason: &str) -> EoDifferences {
-    EoDifferences { available: false, reason: Some(reason.to_string()), ..Default::default() }
+    EoDifferences {
+        available: false,
+        reason: Some(reason.to_string()),
+        ..Default::default()
+    }
 }
 
 /// The control-only adjustment: body angles there are camera angles rotated back by the held
 /// boresight, so they compare directly with the observed body attitudes.
-fn control_only(flight: &Flight, integrated: &State, ip: &Problem, boresight: [f64; 3], keep_selfcal: bool) -> Result<State, AdjustError> {
+fn control_only(
+    flight: &Flight,
+    integrated: &State,
+    ip: &Problem,
+    boresight: [f64; 3],
+    keep_selfcal: bool,
+) -> Result<State, AdjustError> {
     let mut f = flight.clone();
     if !keep_selfcal {
         f.options.self_calibration.clear();
@@ -82,7 +119,9 @@ fn control_only(flight: &Flight, integrated: &State, ip: &Problem, boresight: [f
     if keep_selfcal {
         let k = problem.self_calibration.len();
         initial.globals[problem.self_calibration_start..problem.self_calibration_start + k]
-            .copy_from_slice(&integrated.globals[ip.self_calibration_start..ip.self_calibration_start + k]);
+            .copy_from_slice(
+                &integrated.globals[ip.self_calibration_start..ip.self_calibration_start + k],
+            );
     }
     Ok(solver::solve(&problem, initial)?.state)
 }
@@ -94,7 +133,13 @@ fn stats<'a>(items: impl Iterator<Item = &'a EoDifferenceExposure>) -> EoDiffere
     let att: Vec<[f64; 3]> = items.iter().filter_map(|x| x.attitude).collect();
     let (pm, ps) = mean_std(&pos);
     let (am, asd) = mean_std(&att);
-    EoDifferenceStats { n: items.len(), position_mean_m: pm, position_std_m: ps, attitude_mean: am, attitude_std: asd }
+    EoDifferenceStats {
+        n: items.len(),
+        position_mean_m: pm,
+        position_std_m: ps,
+        attitude_mean: am,
+        attitude_std: asd,
+    }
 }
 
 fn mean_std(v: &[[f64; 3]]) -> (Option<[f64; 3]>, Option<[f64; 3]>) {
@@ -103,6 +148,7 @@ fn mean_std(v: &[[f64; 3]]) -> (Option<[f64; 3]>, Option<[f64; 3]>) {
     }
     let n = v.len() as f64;
     let mean = [0, 1, 2].map(|k| v.iter().map(|x| x[k]).sum::<f64>() / n);
-    let std = [0, 1, 2].map(|k| (v.iter().map(|x| (x[k] - mean[k]).powi(2)).sum::<f64>() / n).sqrt());
+    let std =
+        [0, 1, 2].map(|k| (v.iter().map(|x| (x[k] - mean[k]).powi(2)).sum::<f64>() / n).sqrt());
     (Some(mean), Some(std))
 }

@@ -5,7 +5,7 @@
 //! image `d(xy)/d(exposure)`: 2×6 (X0, body ω φ κ), `d(xy)/d(point)`: 2×3, globals 2×1 each;
 //! GNSS `d(X̃0)/d(exposure)`: 3×6; INS `d(att)/d(exposure)`: 3×6; control `d/d(point)`: 3×3.
 
-use nalgebra::{Matrix2x3, Matrix3, Matrix3x6, Matrix2x6, Vector2, Vector3};
+use nalgebra::{Matrix2x3, Matrix2x6, Matrix3, Matrix3x6, Vector2, Vector3};
 
 use super::collinearity::d_xy_d_uvw;
 use super::problem::{GROUP_CONTROL, GROUP_GNSS, GROUP_IMAGE, GROUP_INS, Problem};
@@ -89,7 +89,11 @@ pub fn frames(problem: &Problem, state: &State) -> Vec<Frame> {
             Frame {
                 rotation: r_body * r_bore,
                 d_body: [p[0] * r_bore, p[1] * r_bore, p[2] * r_bore],
-                d_boresight: [r_body * bore_partials[0], r_body * bore_partials[1], r_body * bore_partials[2]],
+                d_boresight: [
+                    r_body * bore_partials[0],
+                    r_body * bore_partials[1],
+                    r_body * bore_partials[2],
+                ],
             }
         })
         .collect()
@@ -111,18 +115,28 @@ pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -
     let pp = cam.principal_point_mm;
     let xbar = obs.xy_mm[0] - pp[0];
     let ybar = obs.xy_mm[1] - pp[1];
-    let (dx, dy) = problem.self_calibration.correction(xbar, ybar, state.self_calibration_values(problem));
-    let model = Vector2::new(pp[0] - c * uvw.x / uvw.z + dx, pp[1] - c * uvw.y / uvw.z + dy);
+    let (dx, dy) =
+        problem
+            .self_calibration
+            .correction(xbar, ybar, state.self_calibration_values(problem));
+    let model = Vector2::new(
+        pp[0] - c * uvw.x / uvw.z + dx,
+        pp[1] - c * uvw.y / uvw.z + dy,
+    );
     let residual = (model - Vector2::new(obs.xy_mm[0], obs.xy_mm[1])) * scale;
 
     let dxy = d_xy_d_uvw(&uvw, c) * scale; // 2×3
     let rt = r.transpose();
     let j_point = dxy * rt; // d(xy)/d(point): 2×3
     let mut j_exposure = Matrix2x6::zeros();
-    j_exposure.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-j_point));
+    j_exposure
+        .fixed_view_mut::<2, 3>(0, 0)
+        .copy_from(&(-j_point));
     for a in 0..3 {
         let duvw = frame.d_body[a].tr_mul(&d);
-        j_exposure.fixed_view_mut::<2, 1>(0, 3 + a).copy_from(&(dxy * duvw));
+        j_exposure
+            .fixed_view_mut::<2, 1>(0, 3 + a)
+            .copy_from(&(dxy * duvw));
     }
     let mut j_globals = [(0usize, Vector2::zeros()); MAX_IMAGE_GLOBALS];
     let mut n = 0;
@@ -138,11 +152,20 @@ pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -
         let k = problem.self_calibration.len();
         problem.self_calibration.basis(xbar, ybar, &mut basis[..k]);
         for (t, (fx, fy)) in basis[..k].iter().enumerate() {
-            j_globals[n] = (problem.self_calibration_start + t, Vector2::new(*fx, *fy) * scale);
+            j_globals[n] = (
+                problem.self_calibration_start + t,
+                Vector2::new(*fx, *fy) * scale,
+            );
             n += 1;
         }
     }
-    ImageRow { r: residual, j_exposure, j_point, j_globals, n_globals: n }
+    ImageRow {
+        r: residual,
+        j_exposure,
+        j_point,
+        j_globals,
+        n_globals: n,
+    }
 }
 
 /// All GNSS, INS and control observations, linearised.
@@ -162,25 +185,39 @@ pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
                 j_exposure.fixed_view_mut::<3, 3>(0, 0).copy_from(&weight);
                 let mut j_globals = Vec::new();
                 if let Some(start) = links.position_offset {
-                    model += Vector3::new(state.globals[start], state.globals[start + 1], state.globals[start + 2]);
+                    model += Vector3::new(
+                        state.globals[start],
+                        state.globals[start + 1],
+                        state.globals[start + 2],
+                    );
                     for a in 0..3 {
                         j_globals.push((start + a, weight.column(a).into_owned()));
                     }
                 }
                 if let Some((start, dt)) = links.position_drift {
-                    model += Vector3::new(state.globals[start], state.globals[start + 1], state.globals[start + 2]) * dt;
+                    model += Vector3::new(
+                        state.globals[start],
+                        state.globals[start + 1],
+                        state.globals[start + 2],
+                    ) * dt;
                     for a in 0..3 {
                         j_globals.push((start + a, weight.column(a) * dt));
                     }
                 }
                 if let Some(start) = problem.lever_arm {
                     // X̃0 = X0 + R_B^L · l: the lever arm rotates with the attitude.
-                    let lever = Vector3::new(state.globals[start], state.globals[start + 1], state.globals[start + 2]);
+                    let lever = Vector3::new(
+                        state.globals[start],
+                        state.globals[start + 1],
+                        state.globals[start + 2],
+                    );
                     let r_body = rotation(state.body[e]);
                     model += r_body * lever;
                     let partials = rotation_partials(state.body[e]);
                     for a in 0..3 {
-                        j_exposure.fixed_view_mut::<3, 1>(0, 3 + a).copy_from(&(weight * partials[a] * lever));
+                        j_exposure
+                            .fixed_view_mut::<3, 1>(0, 3 + a)
+                            .copy_from(&(weight * partials[a] * lever));
                         j_globals.push((start + a, weight * r_body.column(a)));
                     }
                 }
@@ -204,7 +241,9 @@ pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
                 let mut j_globals = Vec::new();
                 let s = links.strip;
                 for axis in 0..3 {
-                    let Some(start) = problem.strip_offsets[axis] else { continue };
+                    let Some(start) = problem.strip_offsets[axis] else {
+                        continue;
+                    };
                     let free = problem.free_strips();
                     if s < free {
                         model[axis] += state.globals[start + s];
@@ -243,7 +282,9 @@ pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
         if !p.is_control() || !problem.point_active(j) {
             continue;
         }
-        let (Some(xyz), Some(sigma)) = (p.xyz, p.sigma_m) else { continue };
+        let (Some(xyz), Some(sigma)) = (p.xyz, p.sigma_m) else {
+            continue;
+        };
         let vf = problem.variance_factors[GROUP_CONTROL].sqrt();
         let weight = Matrix3::from_diagonal(&Vector3::from(sigma).map(|s| 1.0 / (s * vf)));
         rows.push(PriorRow {
@@ -260,30 +301,49 @@ pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
 }
 
 /// The whitened residual of image observation `i` alone (no Jacobian): the cost's hot path.
-pub fn image_residual(problem: &Problem, state: &State, i: usize, r_cam: &[Matrix3<f64>]) -> Vector2<f64> {
+pub fn image_residual(
+    problem: &Problem,
+    state: &State,
+    i: usize,
+    r_cam: &[Matrix3<f64>],
+) -> Vector2<f64> {
     let flight = problem.flight;
     let obs = &flight.observations[i];
     let cam = &flight.camera;
-    let uvw = r_cam[obs.exposure].transpose() * (state.points[obs.point] - state.centres[obs.exposure]);
+    let uvw =
+        r_cam[obs.exposure].transpose() * (state.points[obs.point] - state.centres[obs.exposure]);
     let c = cam.focal_length_mm;
     let pp = cam.principal_point_mm;
     let (dx, dy) = if problem.self_calibration.is_empty() {
         (0.0, 0.0)
     } else {
-        problem.self_calibration.correction(obs.xy_mm[0] - pp[0], obs.xy_mm[1] - pp[1], state.self_calibration_values(problem))
+        problem.self_calibration.correction(
+            obs.xy_mm[0] - pp[0],
+            obs.xy_mm[1] - pp[1],
+            state.self_calibration_values(problem),
+        )
     };
-    let model = Vector2::new(pp[0] - c * uvw.x / uvw.z + dx, pp[1] - c * uvw.y / uvw.z + dy);
-    (model - Vector2::new(obs.xy_mm[0], obs.xy_mm[1])) / (obs.sigma_mm * problem.variance_factors[GROUP_IMAGE].sqrt())
+    let model = Vector2::new(
+        pp[0] - c * uvw.x / uvw.z + dx,
+        pp[1] - c * uvw.y / uvw.z + dy,
+    );
+    (model - Vector2::new(obs.xy_mm[0], obs.xy_mm[1]))
+        / (obs.sigma_mm * problem.variance_factors[GROUP_IMAGE].sqrt())
 }
 
 /// vᵀPv at `state`: the sum of squared whitened residuals.
 pub fn cost(problem: &Problem, state: &State) -> f64 {
-    let r_cam: Vec<Matrix3<f64>> = (0..state.centres.len()).map(|e| state.camera_rotation(problem, e)).collect();
+    let r_cam: Vec<Matrix3<f64>> = (0..state.centres.len())
+        .map(|e| state.camera_rotation(problem, e))
+        .collect();
     let mut sum = 0.0;
     for i in 0..problem.flight.observations.len() {
         if !problem.removed[i] {
             sum += image_residual(problem, state, i, &r_cam).norm_squared();
         }
     }
-    sum + prior_rows(problem, state).iter().map(|r| r.r.norm_squared()).sum::<f64>()
+    sum + prior_rows(problem, state)
+        .iter()
+        .map(|r| r.r.norm_squared())
+        .sum::<f64>()
 }

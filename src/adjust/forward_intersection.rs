@@ -32,7 +32,8 @@ pub fn intersect(rays: &[Ray]) -> Option<Vector3<f64>> {
     let mut a = Matrix3::zeros();
     let mut b = Vector3::zeros();
     for ray in rays {
-        let d = (ray.rotation * image_ray(ray.xy_mm, ray.focal_length_mm, ray.principal_point_mm)).normalize();
+        let d = (ray.rotation * image_ray(ray.xy_mm, ray.focal_length_mm, ray.principal_point_mm))
+            .normalize();
         let p = Matrix3::identity() - d * d.transpose();
         a += p;
         b += p * ray.centre;
@@ -91,21 +92,36 @@ pub enum PointSelection {
 /// Direct georeferencing: every selected ground point intersected from the GNSS/INS exterior
 /// orientations corrected by `calibration`, compared with its known coordinates (estimated
 /// minus known). Exposures without both position and attitude do not contribute rays.
-pub fn direct_georeferencing(flight: &Flight, calibration: &Calibration, selection: PointSelection) -> CheckPointSet {
+pub fn direct_georeferencing(
+    flight: &Flight,
+    calibration: &Calibration,
+    selection: PointSelection,
+) -> CheckPointSet {
     let cam = &flight.camera;
     let model = calibration
         .self_calibration
         .as_ref()
-        .map(|(choices, values)| (SelfCalibrationModel::new(choices, cam.focal_length_mm, cam.ebner_b_mm), values.clone()));
+        .map(|(choices, values)| {
+            (
+                SelfCalibrationModel::new(choices, cam.focal_length_mm, cam.ebner_b_mm),
+                values.clone(),
+            )
+        });
     let boresight = rotation(calibration.boresight_rad);
     let offset = Vector3::from(calibration.position_offset_m.unwrap_or([0.0; 3]));
     let mut rays_of: Vec<Vec<Ray>> = vec![Vec::new(); flight.points.len()];
     for o in &flight.observations {
         let exp = &flight.exposures[o.exposure];
-        let (Some(pos), Some(att)) = (exp.position, exp.attitude_rad) else { continue };
+        let (Some(pos), Some(att)) = (exp.position, exp.attitude_rad) else {
+            continue;
+        };
         let mut xy = o.xy_mm;
         if let Some((m, values)) = &model {
-            let (dx, dy) = m.correction(xy[0] - cam.principal_point_mm[0], xy[1] - cam.principal_point_mm[1], values);
+            let (dx, dy) = m.correction(
+                xy[0] - cam.principal_point_mm[0],
+                xy[1] - cam.principal_point_mm[1],
+                values,
+            );
             xy = [xy[0] - dx, xy[1] - dy];
         }
         rays_of[o.point].push(Ray {
@@ -128,12 +144,25 @@ pub fn direct_georeferencing(flight: &Flight, calibration: &Calibration, selecti
         }
         // Reduce to a local origin so the intersection stays well conditioned.
         let origin = Vector3::from(known);
-        let rays: Vec<Ray> = rays_of[j].iter().map(|r| Ray { centre: r.centre - origin, ..*r }).collect();
+        let rays: Vec<Ray> = rays_of[j]
+            .iter()
+            .map(|r| Ray {
+                centre: r.centre - origin,
+                ..*r
+            })
+            .collect();
         if let Some(x) = intersect(&rays) {
-            points.push(CheckPointDifference { id: p.id.clone(), d_m: [x.x, x.y, x.z], rays: rays.len() });
+            points.push(CheckPointDifference {
+                id: p.id.clone(),
+                d_m: [x.x, x.y, x.z],
+                rays: rays.len(),
+            });
         }
     }
-    CheckPointSet { rms_m: rms(&points), points }
+    CheckPointSet {
+        rms_m: rms(&points),
+        points,
+    }
 }
 
 /// RMS per axis of check-point differences; `None` for an empty set.
@@ -164,7 +193,13 @@ mod tests {
             let r = rotation([0.01, -0.02, k]);
             let centre = Vector3::new(cx, 20.0, 1500.0);
             let xy = project(&r, &centre, &truth, 100.0, [0.01, -0.02]).unwrap();
-            rays.push(Ray { centre, rotation: r, xy_mm: [xy.x, xy.y], focal_length_mm: 100.0, principal_point_mm: [0.01, -0.02] });
+            rays.push(Ray {
+                centre,
+                rotation: r,
+                xy_mm: [xy.x, xy.y],
+                focal_length_mm: 100.0,
+                principal_point_mm: [0.01, -0.02],
+            });
         }
         assert!((intersect(&rays[..2]).unwrap() - truth).norm() < 1e-6);
         assert!((intersect(&rays).unwrap() - truth).norm() < 1e-6);

@@ -13,7 +13,16 @@ use crate::flight::*;
 fn flight() -> Flight {
     let gon = AngleUnit::Gon.to_rad();
     let mut exposures = Vec::new();
-    for (k, (strip, x, kappa)) in [("1", -300.0, 0.0), ("1", 200.0, 0.0), ("2", 150.0, 200.0), ("2", -350.0, 200.0), ("3", 0.0, 100.0)].iter().enumerate() {
+    for (k, (strip, x, kappa)) in [
+        ("1", -300.0, 0.0),
+        ("1", 200.0, 0.0),
+        ("2", 150.0, 200.0),
+        ("2", -350.0, 200.0),
+        ("3", 0.0, 100.0),
+    ]
+    .iter()
+    .enumerate()
+    {
         exposures.push(Exposure {
             id: format!("e{k}"),
             strip: strip.to_string(),
@@ -27,17 +36,41 @@ fn flight() -> Flight {
     let mut points = Vec::new();
     let mut observations = Vec::new();
     for p in 0..6 {
-        let role = if p < 3 { Some(PointRole::Control) } else { None };
-        let xyz = [-200.0 + 80.0 * p as f64, -150.0 + 60.0 * p as f64, 10.0 * p as f64];
-        points.push(GroundPoint { id: format!("p{p}"), role, xyz: role.map(|_| xyz), sigma_m: role.map(|_| [0.01, 0.02, 0.03]) });
+        let role = if p < 3 {
+            Some(PointRole::Control)
+        } else {
+            None
+        };
+        let xyz = [
+            -200.0 + 80.0 * p as f64,
+            -150.0 + 60.0 * p as f64,
+            10.0 * p as f64,
+        ];
+        points.push(GroundPoint {
+            id: format!("p{p}"),
+            role,
+            xyz: role.map(|_| xyz),
+            sigma_m: role.map(|_| [0.01, 0.02, 0.03]),
+        });
         for e in 0..exposures.len() {
-            observations.push(ImageObservation { exposure: e, point: p, xy_mm: [10.0 * p as f64 - 20.0 + e as f64, 15.0 - 7.0 * p as f64], sigma_mm: 0.005 });
+            observations.push(ImageObservation {
+                exposure: e,
+                point: p,
+                xy_mm: [10.0 * p as f64 - 20.0 + e as f64, 15.0 - 7.0 * p as f64],
+                sigma_mm: 0.005,
+            });
         }
     }
     let options = AdjustmentOptions {
         self_calibration: vec![
-            SelfCalibrationChoice { set: SelfCalibrationSet::Ebner12, parameters: self_calibration_all(SelfCalibrationSet::Ebner12) },
-            SelfCalibrationChoice { set: SelfCalibrationSet::Brown, parameters: vec!["dx0".into(), "k1".into(), "p2".into()] },
+            SelfCalibrationChoice {
+                set: SelfCalibrationSet::Ebner12,
+                parameters: self_calibration_all(SelfCalibrationSet::Ebner12),
+            },
+            SelfCalibrationChoice {
+                set: SelfCalibrationSet::Brown,
+                parameters: vec!["dx0".into(), "k1".into(), "p2".into()],
+            },
         ],
         position_offsets: GroupMode::Strip,
         position_drift: GroupMode::Block,
@@ -51,7 +84,13 @@ fn flight() -> Flight {
         flight_id: "fd".into(),
         day: NaiveDate::from_ymd_opt(2001, 1, 29).unwrap(),
         angle_unit: AngleUnit::Gon,
-        camera: Camera { id: "c".into(), focal_length_mm: 153.0, principal_point_mm: [0.01, -0.02], format_mm: [230.0, 230.0], ebner_b_mm: 92.0 },
+        camera: Camera {
+            id: "c".into(),
+            focal_length_mm: 153.0,
+            principal_point_mm: [0.01, -0.02],
+            format_mm: [230.0, 230.0],
+            ebner_b_mm: 92.0,
+        },
         exposures,
         points,
         observations,
@@ -60,12 +99,17 @@ fn flight() -> Flight {
 }
 
 fn self_calibration_all(set: SelfCalibrationSet) -> Vec<String> {
-    super::self_calibration::parameter_names(set).iter().map(|s| s.to_string()).collect()
+    super::self_calibration::parameter_names(set)
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
 }
 
 fn state(problem: &Problem) -> State {
     let f = problem.flight;
-    let mut globals: Vec<f64> = (0..problem.globals.len()).map(|g| 1e-3 * ((g * 7 % 5) as f64 - 2.0)).collect();
+    let mut globals: Vec<f64> = (0..problem.globals.len())
+        .map(|g| 1e-3 * ((g * 7 % 5) as f64 - 2.0))
+        .collect();
     // Self-calibration values small enough to stay physical (K1 in mm⁻²).
     for k in 0..problem.self_calibration.len() {
         globals[problem.self_calibration_start + k] *= 1e-4;
@@ -74,9 +118,31 @@ fn state(problem: &Problem) -> State {
         globals[l..l + 3].copy_from_slice(&[0.3, -0.2, 1.1]);
     }
     State {
-        centres: f.exposures.iter().map(|e| Vector3::from(e.position.unwrap()) - problem.origin + Vector3::new(0.5, -0.3, 0.2)).collect(),
-        body: f.exposures.iter().map(|e| e.attitude_rad.unwrap().map(|a| a + 1e-4)).collect(),
-        points: f.points.iter().enumerate().map(|(j, p)| Vector3::new(-200.0 + 80.0 * j as f64, -150.0 + 60.0 * j as f64, 10.0 * j as f64 + 0.3) - problem.origin + Vector3::new(0.0, 0.0, p.id.len() as f64 * 0.0)).collect(),
+        centres: f
+            .exposures
+            .iter()
+            .map(|e| {
+                Vector3::from(e.position.unwrap()) - problem.origin + Vector3::new(0.5, -0.3, 0.2)
+            })
+            .collect(),
+        body: f
+            .exposures
+            .iter()
+            .map(|e| e.attitude_rad.unwrap().map(|a| a + 1e-4))
+            .collect(),
+        points: f
+            .points
+            .iter()
+            .enumerate()
+            .map(|(j, p)| {
+                Vector3::new(
+                    -200.0 + 80.0 * j as f64,
+                    -150.0 + 60.0 * j as f64,
+                    10.0 * j as f64 + 0.3,
+                ) - problem.origin
+                    + Vector3::new(0.0, 0.0, p.id.len() as f64 * 0.0)
+            })
+            .collect(),
         globals,
     }
 }
@@ -195,16 +261,25 @@ fn every_jacobian_block_matches_finite_differences() {
         let (mut xp, mut xm) = (x.clone(), x.clone());
         xp[c] += h;
         xm[c] -= h;
-        let fd = (residuals(&p, &unflatten(&s, &xp)) - residuals(&p, &unflatten(&s, &xm))) / (2.0 * h);
+        let fd =
+            (residuals(&p, &unflatten(&s, &xp)) - residuals(&p, &unflatten(&s, &xm))) / (2.0 * h);
         for r in 0..fd.len() {
             let err = (fd[r] - j[(r, c)]).abs() / (1.0 + j[(r, c)].abs());
-            if err > worst.0 && std::env::var("FD_DEBUG").is_ok() { eprintln!("r{r} c{c} fd {} an {}", fd[r], j[(r, c)]); }
+            if err > worst.0 && std::env::var("FD_DEBUG").is_ok() {
+                eprintln!("r{r} c{c} fd {} an {}", fd[r], j[(r, c)]);
+            }
             if err > worst.0 {
                 worst = (err, r, c);
             }
         }
     }
-    assert!(worst.0 < 1e-6, "worst relative error {:.3e} at row {} col {}", worst.0, worst.1, worst.2);
+    assert!(
+        worst.0 < 1e-6,
+        "worst relative error {:.3e} at row {} col {}",
+        worst.0,
+        worst.1,
+        worst.2
+    );
 }
 
 #[test]

@@ -79,7 +79,9 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         while flagged.len() < MAX_SNOOPED {
             let q = cofactors(&solution, flight.exposures.len())?;
             let stats = observation_statistics(&problem, &solution.state, &solution, &q);
-            let Some((i, w)) = worst_image_observation(&stats) else { break };
+            let Some((i, w)) = worst_image_observation(&stats) else {
+                break;
+            };
             if w.abs() <= CRITICAL_W {
                 cached = Some((q, stats));
                 break;
@@ -94,7 +96,11 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
             });
             // A tie point left with one ray carries no information: drop it as a whole.
             let p = &flight.points[o.point];
-            let kept: Vec<usize> = problem.point_observations[o.point].iter().copied().filter(|k| !problem.removed[*k]).collect();
+            let kept: Vec<usize> = problem.point_observations[o.point]
+                .iter()
+                .copied()
+                .filter(|k| !problem.removed[*k])
+                .collect();
             if !p.is_control() && kept.len() == 1 {
                 problem.removed[kept[0]] = true;
             }
@@ -111,11 +117,22 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
             let r = statistics::redundancy(&problem, &solution);
             let sigma0 = (solution.cost / r.max(1) as f64).sqrt();
             let stats: Vec<ObservationStatistic> = Vec::new();
-            let view = Adjusted { problem: &problem, state: &solution.state, q: &q, stats: &stats, sigma0, redundancy: r, eliminated: &eliminated };
+            let view = Adjusted {
+                problem: &problem,
+                state: &solution.state,
+                q: &q,
+                stats: &stats,
+                sigma0,
+                redundancy: r,
+                eliminated: &eliminated,
+            };
             let crit = view.t_critical();
             let weakest = (0..problem.globals.len())
                 .filter(|g| !problem.held[*g] && problem.globals[*g].kind.is_testable())
-                .filter_map(|g| view.global_sigma(g).map(|s| (g, solution.state.globals[g], s)))
+                .filter_map(|g| {
+                    view.global_sigma(g)
+                        .map(|s| (g, solution.state.globals[g], s))
+                })
                 .map(|(g, v, s)| (g, v, s, if s > 0.0 { v / s } else { 0.0 }))
                 .filter(|(_, _, _, t)| t.abs() <= crit)
                 .min_by(|a, b| a.3.abs().total_cmp(&b.3.abs()));
@@ -146,30 +163,61 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     };
     let redundancy = statistics::redundancy(&problem, &solution);
     if redundancy <= 0 {
-        return Err(AdjustError::undetermined(None, Vec::new(), format!("the adjustment has no redundancy (r = {redundancy})")));
+        return Err(AdjustError::undetermined(
+            None,
+            Vec::new(),
+            format!("the adjustment has no redundancy (r = {redundancy})"),
+        ));
     }
     let sigma0 = (solution.cost / redundancy as f64).sqrt();
     if !sigma0.is_finite() || solution.state.globals.iter().any(|v| !v.is_finite()) {
-        return Err(AdjustError::Numerical { message: "the solution is not finite".into() });
+        return Err(AdjustError::Numerical {
+            message: "the solution is not finite".into(),
+        });
     }
     if !opts.snooping {
         for s in &stats {
             if let (problem::GROUP_IMAGE, Some(i)) = (s.group, s.observation) {
-                let w = s.normalized().into_iter().fold(0.0_f64, |m, v| if v.abs() > m.abs() { v } else { m });
+                let w = s
+                    .normalized()
+                    .into_iter()
+                    .fold(0.0_f64, |m, v| if v.abs() > m.abs() { v } else { m });
                 if w.abs() > CRITICAL_W {
                     let o = &flight.observations[i];
-                    flagged.push(FlaggedObservation { exposure: flight.exposures[o.exposure].id.clone(), point: flight.points[o.point].id.clone(), normalized_residual: w, removed: false });
+                    flagged.push(FlaggedObservation {
+                        exposure: flight.exposures[o.exposure].id.clone(),
+                        point: flight.points[o.point].id.clone(),
+                        normalized_residual: w,
+                        removed: false,
+                    });
                 }
             }
         }
     }
-    let view = Adjusted { problem: &problem, state: &solution.state, q: &q, stats: &stats, sigma0, redundancy, eliminated: &eliminated };
+    let view = Adjusted {
+        problem: &problem,
+        state: &solution.state,
+        q: &q,
+        stats: &stats,
+        sigma0,
+        redundancy,
+        eliminated: &eliminated,
+    };
     let boresight_rad = solution.state.boresight(&problem);
     let counts = ObservationCounts {
         image_points: problem.removed.iter().filter(|r| !**r).count(),
-        gnss_positions: stats.iter().filter(|s| s.group == problem::GROUP_GNSS).count(),
-        ins_attitudes: stats.iter().filter(|s| s.group == problem::GROUP_INS).count(),
-        control_points: stats.iter().filter(|s| s.group == problem::GROUP_CONTROL).count(),
+        gnss_positions: stats
+            .iter()
+            .filter(|s| s.group == problem::GROUP_GNSS)
+            .count(),
+        ins_attitudes: stats
+            .iter()
+            .filter(|s| s.group == problem::GROUP_INS)
+            .count(),
+        control_points: stats
+            .iter()
+            .filter(|s| s.group == problem::GROUP_CONTROL)
+            .count(),
         unknowns: solution.system.dimension() + 3 * solution.points.iter().flatten().count(),
     };
     Ok(AdjustmentResult {
@@ -192,7 +240,12 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         self_calibration: summary::self_calibration(&view),
         calibration_correlation: summary::calibration_correlation(&view),
         check_points: summary::check_points(&view),
-        eo_differences: eo_differences::eo_differences(flight, &solution.state, &problem, boresight_rad),
+        eo_differences: eo_differences::eo_differences(
+            flight,
+            &solution.state,
+            &problem,
+            boresight_rad,
+        ),
         flagged_observations: flagged,
         variance_components: variance_components(&problem, &stats),
         reliability: summary::reliability(&view),
@@ -250,7 +303,10 @@ fn worst_image_observation(stats: &[ObservationStatistic]) -> Option<(usize, f64
     best
 }
 
-fn variance_components(problem: &Problem, stats: &[ObservationStatistic]) -> Vec<VarianceComponent> {
+fn variance_components(
+    problem: &Problem,
+    stats: &[ObservationStatistic],
+) -> Vec<VarianceComponent> {
     let sums = group_sums(stats);
     let flight = problem.flight;
     let u = flight.angle_unit.to_rad();
@@ -260,21 +316,43 @@ fn variance_components(problem: &Problem, stats: &[ObservationStatistic]) -> Vec
         if *n == 0 {
             continue;
         }
-        let factor = if *r > 1e-9 { (vpv / r).sqrt() } else { f64::NAN } * problem.variance_factors[k].sqrt();
+        let factor = if *r > 1e-9 {
+            (vpv / r).sqrt()
+        } else {
+            f64::NAN
+        } * problem.variance_factors[k].sqrt();
         let mean = |f: &dyn Fn(&crate::flight::Exposure) -> Option<[f64; 3]>| -> Option<[f64; 3]> {
             let v: Vec<[f64; 3]> = flight.exposures.iter().filter_map(f).collect();
-            (!v.is_empty()).then(|| [0, 1, 2].map(|a| v.iter().map(|x| x[a]).sum::<f64>() / v.len() as f64))
+            (!v.is_empty())
+                .then(|| [0, 1, 2].map(|a| v.iter().map(|x| x[a]).sum::<f64>() / v.len() as f64))
         };
         let (sigma, unit) = match k {
             0 => {
-                let m = flight.observations.iter().map(|o| o.sigma_mm).sum::<f64>() / flight.observations.len() as f64;
+                let m = flight.observations.iter().map(|o| o.sigma_mm).sum::<f64>()
+                    / flight.observations.len() as f64;
                 (Some([m; 3]), "mm".to_string())
             }
-            1 => (mean(&|e| e.position.map(|_| e.sigma_position_m)), "m".to_string()),
-            2 => (mean(&|e| e.attitude_rad.map(|_| e.sigma_attitude_rad.map(|s| s / u))), flight.angle_unit.name().to_string()),
+            1 => (
+                mean(&|e| e.position.map(|_| e.sigma_position_m)),
+                "m".to_string(),
+            ),
+            2 => (
+                mean(&|e| e.attitude_rad.map(|_| e.sigma_attitude_rad.map(|s| s / u))),
+                flight.angle_unit.name().to_string(),
+            ),
             _ => {
-                let v: Vec<[f64; 3]> = flight.points.iter().filter(|p| p.is_control()).filter_map(|p| p.sigma_m).collect();
-                ((!v.is_empty()).then(|| [0, 1, 2].map(|a| v.iter().map(|x| x[a]).sum::<f64>() / v.len() as f64)), "m".to_string())
+                let v: Vec<[f64; 3]> = flight
+                    .points
+                    .iter()
+                    .filter(|p| p.is_control())
+                    .filter_map(|p| p.sigma_m)
+                    .collect();
+                (
+                    (!v.is_empty()).then(|| {
+                        [0, 1, 2].map(|a| v.iter().map(|x| x[a]).sum::<f64>() / v.len() as f64)
+                    }),
+                    "m".to_string(),
+                )
             }
         };
         out.push(VarianceComponent {
@@ -282,14 +360,17 @@ fn variance_components(problem: &Problem, stats: &[ObservationStatistic]) -> Vec
             n: *n,
             redundancy: *r,
             factor,
-            sigma_estimated: if factor.is_finite() { sigma.map(|s| s.map(|v| v * factor)) } else { None },
+            sigma_estimated: if factor.is_finite() {
+                sigma.map(|s| s.map(|v| v * factor))
+            } else {
+                None
+            },
             unit,
         });
     }
     let _ = GlobalKind::Boresight { axis: 0 };
     out
 }
-
 
 #[cfg(test)]
 mod jacobian_tests;

@@ -11,20 +11,41 @@ use crate::flight::{AttitudeOffsetMode, BoresightMode, Flight, GroupMode, LeverA
 /// What a global parameter is. Axis 0, 1, 2 = X, Y, Z or ω, φ, κ.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GlobalKind {
-    Boresight { axis: usize },
-    LeverArm { axis: usize },
-    PositionOffset { group: usize, axis: usize },
-    PositionDrift { group: usize, axis: usize },
-    AttitudeDrift { group: usize, axis: usize },
+    Boresight {
+        axis: usize,
+    },
+    LeverArm {
+        axis: usize,
+    },
+    PositionOffset {
+        group: usize,
+        axis: usize,
+    },
+    PositionDrift {
+        group: usize,
+        axis: usize,
+    },
+    AttitudeDrift {
+        group: usize,
+        axis: usize,
+    },
     /// Free strip offset; the last strip's is minus the sum of the others (zero sum).
-    StripAttitudeOffset { strip: usize, axis: usize },
-    SelfCalibration { term: usize },
+    StripAttitudeOffset {
+        strip: usize,
+        axis: usize,
+    },
+    SelfCalibration {
+        term: usize,
+    },
 }
 
 impl GlobalKind {
     /// Offsets, drifts and self-calibration are tested for significance (conventions.md).
     pub fn is_testable(self) -> bool {
-        !matches!(self, Self::Boresight { .. } | Self::StripAttitudeOffset { .. } | Self::LeverArm { .. })
+        !matches!(
+            self,
+            Self::Boresight { .. } | Self::StripAttitudeOffset { .. } | Self::LeverArm { .. }
+        )
     }
 }
 
@@ -116,7 +137,11 @@ impl<'a> Problem<'a> {
         if integrated && opts.boresight == BoresightMode::Estimate && any_attitude {
             let start = globals.len();
             for (axis, n) in ["omega", "phi", "kappa"].iter().enumerate() {
-                push(&mut globals, GlobalKind::Boresight { axis }, format!("boresight.{n}"));
+                push(
+                    &mut globals,
+                    GlobalKind::Boresight { axis },
+                    format!("boresight.{n}"),
+                );
             }
             boresight = Some(start);
         }
@@ -124,7 +149,11 @@ impl<'a> Problem<'a> {
         if integrated && opts.lever_arm == LeverArmMode::Estimate && any_position {
             let start = globals.len();
             for (axis, n) in ["x", "y", "z"].iter().enumerate() {
-                push(&mut globals, GlobalKind::LeverArm { axis }, format!("lever_arm.{n}"));
+                push(
+                    &mut globals,
+                    GlobalKind::LeverArm { axis },
+                    format!("lever_arm.{n}"),
+                );
             }
             lever_arm = Some(start);
         }
@@ -132,7 +161,9 @@ impl<'a> Problem<'a> {
         for (e, exp) in flight.exposures.iter().enumerate() {
             links[e].strip = strips.iter().position(|s| *s == exp.strip).unwrap_or(0);
         }
-        let groups_for = |mode: GroupMode, needs: &dyn Fn(usize) -> bool| -> Vec<(String, Vec<usize>)> {
+        let groups_for = |mode: GroupMode,
+                          needs: &dyn Fn(usize) -> bool|
+         -> Vec<(String, Vec<usize>)> {
             let members: Vec<usize> = (0..flight.exposures.len()).filter(|e| needs(*e)).collect();
             match mode {
                 GroupMode::None => Vec::new(),
@@ -140,33 +171,61 @@ impl<'a> Problem<'a> {
                 GroupMode::Block => vec![("block".to_string(), members)],
                 GroupMode::Strip => strips
                     .iter()
-                    .map(|s| (s.clone(), members.iter().copied().filter(|e| flight.exposures[*e].strip == *s).collect::<Vec<_>>()))
+                    .map(|s| {
+                        (
+                            s.clone(),
+                            members
+                                .iter()
+                                .copied()
+                                .filter(|e| flight.exposures[*e].strip == *s)
+                                .collect::<Vec<_>>(),
+                        )
+                    })
                     .filter(|(_, m)| !m.is_empty())
                     .collect(),
             }
         };
         let has_pos = |e: usize| flight.exposures[e].position.is_some();
         let has_att = |e: usize| flight.exposures[e].attitude_rad.is_some();
-        let mean_time = |m: &[usize]| m.iter().map(|e| flight.exposures[*e].time_s).sum::<f64>() / m.len() as f64;
+        let mean_time = |m: &[usize]| {
+            m.iter().map(|e| flight.exposures[*e].time_s).sum::<f64>() / m.len() as f64
+        };
 
         let mut position_groups = Vec::new();
         let mut position_drift_groups = Vec::new();
         let mut attitude_drift_groups = Vec::new();
         if integrated {
-            for (gi, (name, members)) in groups_for(opts.position_offsets, &has_pos).into_iter().enumerate() {
+            for (gi, (name, members)) in groups_for(opts.position_offsets, &has_pos)
+                .into_iter()
+                .enumerate()
+            {
                 let start = globals.len();
                 for (axis, p) in ["a0", "b0", "c0"].iter().enumerate() {
-                    push(&mut globals, GlobalKind::PositionOffset { group: gi, axis }, format!("{name}.{p}"));
+                    push(
+                        &mut globals,
+                        GlobalKind::PositionOffset { group: gi, axis },
+                        format!("{name}.{p}"),
+                    );
                 }
                 for e in &members {
                     links[*e].position_offset = Some(start);
                 }
-                position_groups.push(Group { t_mean: mean_time(&members), name });
+                position_groups.push(Group {
+                    t_mean: mean_time(&members),
+                    name,
+                });
             }
-            for (gi, (name, members)) in groups_for(opts.position_drift, &has_pos).into_iter().enumerate() {
+            for (gi, (name, members)) in groups_for(opts.position_drift, &has_pos)
+                .into_iter()
+                .enumerate()
+            {
                 let start = globals.len();
                 for (axis, p) in ["a1", "b1", "c1"].iter().enumerate() {
-                    push(&mut globals, GlobalKind::PositionDrift { group: gi, axis }, format!("{name}.{p}"));
+                    push(
+                        &mut globals,
+                        GlobalKind::PositionDrift { group: gi, axis },
+                        format!("{name}.{p}"),
+                    );
                 }
                 let t_mean = mean_time(&members);
                 for e in &members {
@@ -174,10 +233,17 @@ impl<'a> Problem<'a> {
                 }
                 position_drift_groups.push(Group { t_mean, name });
             }
-            for (gi, (name, members)) in groups_for(opts.attitude_drift, &has_att).into_iter().enumerate() {
+            for (gi, (name, members)) in groups_for(opts.attitude_drift, &has_att)
+                .into_iter()
+                .enumerate()
+            {
                 let start = globals.len();
                 for (axis, p) in ["u1", "v1", "w1"].iter().enumerate() {
-                    push(&mut globals, GlobalKind::AttitudeDrift { group: gi, axis }, format!("{name}.{p}"));
+                    push(
+                        &mut globals,
+                        GlobalKind::AttitudeDrift { group: gi, axis },
+                        format!("{name}.{p}"),
+                    );
                 }
                 let t_mean = mean_time(&members);
                 for e in &members {
@@ -197,14 +263,26 @@ impl<'a> Problem<'a> {
                 strip_offsets[axis] = Some(globals.len());
                 let p = ["u0", "v0", "w0"][axis];
                 for (s, name) in strips.iter().enumerate().take(strips.len() - 1) {
-                    push(&mut globals, GlobalKind::StripAttitudeOffset { strip: s, axis }, format!("{name}.{p}"));
+                    push(
+                        &mut globals,
+                        GlobalKind::StripAttitudeOffset { strip: s, axis },
+                        format!("{name}.{p}"),
+                    );
                 }
             }
         }
-        let self_calibration = SelfCalibrationModel::new(&opts.self_calibration, flight.camera.focal_length_mm, flight.camera.ebner_b_mm);
+        let self_calibration = SelfCalibrationModel::new(
+            &opts.self_calibration,
+            flight.camera.focal_length_mm,
+            flight.camera.ebner_b_mm,
+        );
         let self_calibration_start = globals.len();
         for (k, term) in self_calibration.terms.iter().enumerate() {
-            push(&mut globals, GlobalKind::SelfCalibration { term: k }, term.label());
+            push(
+                &mut globals,
+                GlobalKind::SelfCalibration { term: k },
+                term.label(),
+            );
         }
         let mut point_observations = vec![Vec::new(); flight.points.len()];
         for (i, o) in flight.observations.iter().enumerate() {

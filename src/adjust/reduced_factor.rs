@@ -25,7 +25,10 @@ pub struct ReducedFactor {
 #[derive(Debug, Clone)]
 pub enum CameraCofactors {
     Dense(DMatrix<f64>),
-    Pattern { blocks: Arc<BlockPattern>, values: Vec<f64> },
+    Pattern {
+        blocks: Arc<BlockPattern>,
+        values: Vec<f64>,
+    },
 }
 
 const ZERO: f64 = 0.0;
@@ -54,7 +57,8 @@ pub enum FactorError {
 impl From<LinearSolverError> for FactorError {
     fn from(e: LinearSolverError) -> Self {
         match e {
-            LinearSolverError::NotPositiveDefinite { column, .. } | LinearSolverError::NonFinite { column } => Self::Undetermined(column),
+            LinearSolverError::NotPositiveDefinite { column, .. }
+            | LinearSolverError::NonFinite { column } => Self::Undetermined(column),
             other => Self::Numerical(other.to_string()),
         }
     }
@@ -62,7 +66,11 @@ impl From<LinearSolverError> for FactorError {
 
 impl ReducedFactor {
     /// Analyses the pattern of exposure pairs plus the dense global border.
-    pub fn new(pattern: &Pattern, n_exposures: usize, n_globals: usize) -> Result<Self, FactorError> {
+    pub fn new(
+        pattern: &Pattern,
+        n_exposures: usize,
+        n_globals: usize,
+    ) -> Result<Self, FactorError> {
         let mut sizes = vec![6; n_exposures];
         let mut pairs: Vec<(usize, usize)> = pattern.keys().copied().collect();
         if n_globals > 0 {
@@ -72,7 +80,13 @@ impl ReducedFactor {
         let blocks = BlockPattern::new(&sizes, pairs)?;
         let solver = SpdSolver::new(blocks.pattern(), SolverOptions::default())?;
         let values = vec![0.0; blocks.pattern().nnz()];
-        Ok(Self { blocks: Arc::new(blocks), solver, values, n_exposures, n_globals })
+        Ok(Self {
+            blocks: Arc::new(blocks),
+            solver,
+            values,
+            n_exposures,
+            n_globals,
+        })
     }
 
     /// Whether the sparse backend is in use.
@@ -83,10 +97,12 @@ impl ReducedFactor {
     /// Copies S into the pattern and factors it.
     pub fn factor(&mut self, sys: &ReducedSystem) -> Result<(), FactorError> {
         self.values.iter_mut().for_each(|v| *v = 0.0);
-        let missing = |bi, bj| FactorError::Numerical(format!("block ({bi}, {bj}) missing from the pattern"));
+        let missing =
+            |bi, bj| FactorError::Numerical(format!("block ({bi}, {bj}) missing from the pattern"));
         for (&(e1, e2), &k) in sys.pattern.iter() {
             let id = self.blocks.pair(e1, e2).ok_or_else(|| missing(e1, e2))?;
-            self.blocks.add_block(&mut self.values, id, sys.blocks[k].as_slice());
+            self.blocks
+                .add_block(&mut self.values, id, sys.blocks[k].as_slice());
         }
         let g = self.n_globals;
         if g > 0 {
@@ -103,7 +119,8 @@ impl ReducedFactor {
                 self.blocks.add_block(&mut self.values, id, &buf);
             }
             let id = self.blocks.pair(m, m).ok_or_else(|| missing(m, m))?;
-            self.blocks.add_block(&mut self.values, id, sys.global.as_slice());
+            self.blocks
+                .add_block(&mut self.values, id, sys.global.as_slice());
         }
         self.solver.factor(&self.values)?;
         Ok(())
@@ -122,7 +139,10 @@ impl ReducedFactor {
         if self.is_sparse() {
             let mut values = vec![0.0; self.values.len()];
             self.solver.inverse_on_pattern(&mut values)?;
-            Ok(CameraCofactors::Pattern { blocks: Arc::clone(&self.blocks), values })
+            Ok(CameraCofactors::Pattern {
+                blocks: Arc::clone(&self.blocks),
+                values,
+            })
         } else {
             let dense = self.solver.dense_inverse()?;
             Ok(CameraCofactors::Dense(DMatrix::from_vec(n, n, dense)))

@@ -33,13 +33,22 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
     let mut poses: Vec<Option<Pose>> = vec![None; n_exp];
     for (e, exp) in flight.exposures.iter().enumerate() {
         if let (Some(p), Some(a)) = (exp.position, exp.attitude_rad) {
-            poses[e] = Some(Pose { centre: Vector3::from(p) - problem.origin, rotation: rotation(a) * r_bore });
+            poses[e] = Some(Pose {
+                centre: Vector3::from(p) - problem.origin,
+                rotation: rotation(a) * r_bore,
+            });
         }
     }
     let mut known: Vec<Option<Vector3<f64>>> = flight
         .points
         .iter()
-        .map(|p| if p.is_control() { p.xyz.map(|x| Vector3::from(x) - problem.origin) } else { None })
+        .map(|p| {
+            if p.is_control() {
+                p.xyz.map(|x| Vector3::from(x) - problem.origin)
+            } else {
+                None
+            }
+        })
         .collect();
     let obs_of_exposure = {
         let mut v = vec![Vec::new(); n_exp];
@@ -50,7 +59,13 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
         }
         v
     };
-    let ray = |pose: &Pose, xy: [f64; 2]| Ray { centre: pose.centre, rotation: pose.rotation, xy_mm: xy, focal_length_mm: c, principal_point_mm: pp };
+    let ray = |pose: &Pose, xy: [f64; 2]| Ray {
+        centre: pose.centre,
+        rotation: pose.rotation,
+        xy_mm: xy,
+        focal_length_mm: c,
+        principal_point_mm: pp,
+    };
     for _round in 0..n_exp + 1 {
         // Intersect every unknown point seen by two oriented exposures.
         for (j, list) in problem.point_observations.iter().enumerate() {
@@ -72,18 +87,23 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
             if poses[e].is_some() {
                 continue;
             }
-            let pairs: Vec<([f64; 2], Vector3<f64>)> =
-                obs_of_exposure[e].iter().filter_map(|i| {
+            let pairs: Vec<([f64; 2], Vector3<f64>)> = obs_of_exposure[e]
+                .iter()
+                .filter_map(|i| {
                     let o = &flight.observations[*i];
                     known[o.point].map(|x| (o.xy_mm, x))
-                }).collect();
+                })
+                .collect();
             if pairs.len() < 3 {
                 continue;
             }
             let exp = &flight.exposures[e];
             let guess = similarity_guess(&pairs, c, pp);
             let guess = match exp.position {
-                Some(p) => Pose { centre: Vector3::from(p) - problem.origin, ..guess },
+                Some(p) => Pose {
+                    centre: Vector3::from(p) - problem.origin,
+                    ..guess
+                },
                 None => guess,
             };
             if let Some(pose) = refine(guess, &pairs, c, pp) {
@@ -100,7 +120,9 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
         return Err(AdjustError::undetermined(
             Some(&format!("/exposures/{e}")),
             vec![format!("exposure {id}")],
-            format!("exposure {id} has no GNSS/INS orientation and too few control or tie points with known coordinates (at least 3) for a space resection"),
+            format!(
+                "exposure {id} has no GNSS/INS orientation and too few control or tie points with known coordinates (at least 3) for a space resection"
+            ),
         ));
     }
     // With every exposure oriented, intersect all non-control points from all their rays.
@@ -122,14 +144,21 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
     }
     // Points no oriented pair could intersect are left at the block centre; the determinability
     // check refuses those with fewer than two rays.
-    let centroid = poses.iter().flatten().map(|p| p.centre).sum::<Vector3<f64>>() / n_exp as f64;
+    let centroid = poses
+        .iter()
+        .flatten()
+        .map(|p| p.centre)
+        .sum::<Vector3<f64>>()
+        / n_exp as f64;
     let points = known
         .iter()
         .enumerate()
         .map(|(j, k)| {
             let p = &flight.points[j];
             if p.is_control() {
-                p.xyz.map(|x| Vector3::from(x) - problem.origin).unwrap_or(centroid)
+                p.xyz
+                    .map(|x| Vector3::from(x) - problem.origin)
+                    .unwrap_or(centroid)
             } else {
                 k.unwrap_or(centroid)
             }
@@ -142,7 +171,10 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
     let poses: Vec<Pose> = poses.into_iter().flatten().collect();
     Ok(State {
         centres: poses.iter().map(|p| p.centre).collect(),
-        body: poses.iter().map(|p| angles(&(p.rotation * r_bore.transpose()))).collect(),
+        body: poses
+            .iter()
+            .map(|p| angles(&(p.rotation * r_bore.transpose())))
+            .collect(),
         points,
         globals,
     })
@@ -155,7 +187,10 @@ fn similarity_guess(pairs: &[([f64; 2], Vector3<f64>)], c: f64, pp: [f64; 2]) ->
     let mut g = nalgebra::Vector4::zeros();
     for (xy, p) in pairs {
         let (x, y) = (xy[0] - pp[0], xy[1] - pp[1]);
-        for (row, rhs) in [(nalgebra::Vector4::new(x, -y, 1.0, 0.0), p.x), (nalgebra::Vector4::new(y, x, 0.0, 1.0), p.y)] {
+        for (row, rhs) in [
+            (nalgebra::Vector4::new(x, -y, 1.0, 0.0), p.x),
+            (nalgebra::Vector4::new(y, x, 0.0, 1.0), p.y),
+        ] {
             n += row * row.transpose();
             g += row * rhs;
         }
@@ -165,11 +200,19 @@ fn similarity_guess(pairs: &[([f64; 2], Vector3<f64>)], c: f64, pp: [f64; 2]) ->
     let kappa = b.atan2(a);
     let h = c * (a * a + b * b).sqrt();
     let mean_z = pairs.iter().map(|(_, p)| p.z).sum::<f64>() / pairs.len() as f64;
-    Pose { centre: Vector3::new(s[2], s[3], mean_z + h), rotation: rotation([0.0, 0.0, kappa]) }
+    Pose {
+        centre: Vector3::new(s[2], s[3], mean_z + h),
+        rotation: rotation([0.0, 0.0, kappa]),
+    }
 }
 
 /// Six-parameter resection by Gauss–Newton on the image residuals.
-fn refine(mut pose: Pose, pairs: &[([f64; 2], Vector3<f64>)], c: f64, pp: [f64; 2]) -> Option<Pose> {
+fn refine(
+    mut pose: Pose,
+    pairs: &[([f64; 2], Vector3<f64>)],
+    c: f64,
+    pp: [f64; 2],
+) -> Option<Pose> {
     let mut ang = angles(&pose.rotation);
     for _ in 0..30 {
         let r = rotation(ang);
@@ -182,12 +225,17 @@ fn refine(mut pose: Pose, pairs: &[([f64; 2], Vector3<f64>)], c: f64, pp: [f64; 
             if uvw.z >= 0.0 {
                 return None;
             }
-            let res = nalgebra::Vector2::new(pp[0] - c * uvw.x / uvw.z - xy[0], pp[1] - c * uvw.y / uvw.z - xy[1]);
+            let res = nalgebra::Vector2::new(
+                pp[0] - c * uvw.x / uvw.z - xy[0],
+                pp[1] - c * uvw.y / uvw.z - xy[1],
+            );
             let dxy = d_xy_d_uvw(&uvw, c);
             let mut j = nalgebra::Matrix2x6::zeros();
-            j.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-dxy * r.transpose()));
+            j.fixed_view_mut::<2, 3>(0, 0)
+                .copy_from(&(-dxy * r.transpose()));
             for a in 0..3 {
-                j.fixed_view_mut::<2, 1>(0, 3 + a).copy_from(&(dxy * (partials[a].transpose() * d)));
+                j.fixed_view_mut::<2, 1>(0, 3 + a)
+                    .copy_from(&(dxy * (partials[a].transpose() * d)));
             }
             n += j.transpose() * j;
             g += j.transpose() * res;

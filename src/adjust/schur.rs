@@ -67,12 +67,16 @@ impl ReducedSystem {
             let b = &self.blocks[k];
             s.view_mut((6 * e1, 6 * e2), (6, 6)).copy_from(b);
             if e1 != e2 {
-                s.view_mut((6 * e2, 6 * e1), (6, 6)).copy_from(&b.transpose());
+                s.view_mut((6 * e2, 6 * e1), (6, 6))
+                    .copy_from(&b.transpose());
             }
         }
-        s.view_mut((m6, 0), (self.n_globals, m6)).copy_from(&self.border);
-        s.view_mut((0, m6), (m6, self.n_globals)).copy_from(&self.border.transpose());
-        s.view_mut((m6, m6), (self.n_globals, self.n_globals)).copy_from(&self.global);
+        s.view_mut((m6, 0), (self.n_globals, m6))
+            .copy_from(&self.border);
+        s.view_mut((0, m6), (m6, self.n_globals))
+            .copy_from(&self.border.transpose());
+        s.view_mut((m6, m6), (self.n_globals, self.n_globals))
+            .copy_from(&self.global);
         s
     }
 
@@ -115,7 +119,11 @@ pub fn covisibility_pattern(problem: &Problem) -> Arc<Pattern> {
     }
     let obs = &problem.flight.observations;
     for list in &problem.point_observations {
-        let exps: Vec<usize> = list.iter().filter(|i| !problem.removed[**i]).map(|i| obs[*i].exposure).collect();
+        let exps: Vec<usize> = list
+            .iter()
+            .filter(|i| !problem.removed[**i])
+            .map(|i| obs[*i].exposure)
+            .collect();
         for (a, &e1) in exps.iter().enumerate() {
             for &e2 in &exps[..a] {
                 let key = if e1 >= e2 { (e1, e2) } else { (e2, e1) };
@@ -221,7 +229,13 @@ pub fn assemble(
                 }
             }
         }
-        blocks[j] = Some(PointBlock { v: v[j], v_inv: Matrix3::zeros(), bp: bp[j], w_exposures, w_globals: w_glob });
+        blocks[j] = Some(PointBlock {
+            v: v[j],
+            v_inv: Matrix3::zeros(),
+            bp: bp[j],
+            w_exposures,
+            w_globals: w_glob,
+        });
     }
 
     // Damping on the camera side (the points' is applied before their inversion below).
@@ -243,12 +257,20 @@ pub fn assemble(
         for a in 0..3 {
             vd[(a, a)] *= 1.0 + lambda;
         }
-        let Some(v_inv) = vd.try_inverse() else { continue };
+        let Some(v_inv) = vd.try_inverse() else {
+            continue;
+        };
         block.v_inv = v_inv;
-        let y_exp: Vec<(usize, nalgebra::Matrix6x3<f64>)> =
-            block.w_exposures.iter().map(|(e, w)| (*e, w * v_inv)).collect();
-        let y_glob: Vec<(usize, nalgebra::RowVector3<f64>)> =
-            block.w_globals.iter().map(|(c, w)| (*c, w * v_inv)).collect();
+        let y_exp: Vec<(usize, nalgebra::Matrix6x3<f64>)> = block
+            .w_exposures
+            .iter()
+            .map(|(e, w)| (*e, w * v_inv))
+            .collect();
+        let y_glob: Vec<(usize, nalgebra::RowVector3<f64>)> = block
+            .w_globals
+            .iter()
+            .map(|(c, w)| (*c, w * v_inv))
+            .collect();
         let vb = v_inv * block.bp;
         for (a, (e1, y1)) in y_exp.iter().enumerate() {
             for (e2, w2) in &block.w_exposures[..=a] {
@@ -277,7 +299,11 @@ pub fn assemble(
 }
 
 /// δp_j = V_j⁻¹ (bp_j − W_jᵀ δc) for every point.
-pub fn back_substitute(blocks: &[Option<PointBlock>], delta_c: &DVector<f64>, n_exposures: usize) -> Vec<Vector3<f64>> {
+pub fn back_substitute(
+    blocks: &[Option<PointBlock>],
+    delta_c: &DVector<f64>,
+    n_exposures: usize,
+) -> Vec<Vector3<f64>> {
     let m6 = 6 * n_exposures;
     blocks
         .iter()

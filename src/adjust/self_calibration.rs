@@ -7,7 +7,9 @@
 
 use crate::flight::{SelfCalibrationChoice, SelfCalibrationSet};
 
-const EBNER: [&str; 12] = ["b1", "b2", "b3", "b4", "b5", "b6", "b7", "b8", "b9", "b10", "b11", "b12"];
+const EBNER: [&str; 12] = [
+    "b1", "b2", "b3", "b4", "b5", "b6", "b7", "b8", "b9", "b10", "b11", "b12",
+];
 const BROWN: [&str; 10] = ["dc", "dx0", "dy0", "k1", "k2", "k3", "p1", "p2", "b1", "b2"];
 
 /// Parameter names of a set, in the order results report them.
@@ -51,11 +53,19 @@ impl SelfCalibrationModel {
         for choice in choices {
             for (index, name) in parameter_names(choice.set).iter().enumerate() {
                 if choice.parameters.iter().any(|p| p == name) {
-                    terms.push(Term { set: choice.set, name, index });
+                    terms.push(Term {
+                        set: choice.set,
+                        name,
+                        index,
+                    });
                 }
             }
         }
-        Self { terms, focal_length_mm, ebner_b_mm }
+        Self {
+            terms,
+            focal_length_mm,
+            ebner_b_mm,
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -71,7 +81,9 @@ impl SelfCalibrationModel {
         for (term, slot) in self.terms.iter().zip(out.iter_mut()) {
             *slot = match term.set {
                 SelfCalibrationSet::Ebner12 => ebner_basis(term.index, xbar, ybar, self.ebner_b_mm),
-                SelfCalibrationSet::Brown => brown_basis(term.index, xbar, ybar, self.focal_length_mm),
+                SelfCalibrationSet::Brown => {
+                    brown_basis(term.index, xbar, ybar, self.focal_length_mm)
+                }
                 SelfCalibrationSet::Gruen44 => (0.0, 0.0),
             };
         }
@@ -84,7 +96,9 @@ impl SelfCalibrationModel {
         for (term, value) in self.terms.iter().zip(p) {
             let (fx, fy) = match term.set {
                 SelfCalibrationSet::Ebner12 => ebner_basis(term.index, xbar, ybar, self.ebner_b_mm),
-                SelfCalibrationSet::Brown => brown_basis(term.index, xbar, ybar, self.focal_length_mm),
+                SelfCalibrationSet::Brown => {
+                    brown_basis(term.index, xbar, ybar, self.focal_length_mm)
+                }
                 SelfCalibrationSet::Gruen44 => (0.0, 0.0),
             };
             dx += value * fx;
@@ -137,7 +151,10 @@ fn brown_basis(index: usize, x: f64, y: f64, c: f64) -> (f64, f64) {
 /// Finds additional parameters that are linear combinations of earlier ones over the image
 /// format (e.g. Ebner b1 with Brown Δc and B1): Gram–Schmidt on the basis functions sampled on
 /// a 9 × 9 grid. Returns, for each dependent term, its label and the labels it depends on.
-pub fn linear_dependencies(model: &SelfCalibrationModel, format_mm: [f64; 2]) -> Vec<(String, Vec<String>)> {
+pub fn linear_dependencies(
+    model: &SelfCalibrationModel,
+    format_mm: [f64; 2],
+) -> Vec<(String, Vec<String>)> {
     let n = model.len();
     if n == 0 {
         return Vec::new();
@@ -173,7 +190,10 @@ pub fn linear_dependencies(model: &SelfCalibrationModel, format_mm: [f64; 2]) ->
         }
         let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
         if norm <= 1e-8 * original_norm.max(f64::MIN_POSITIVE) {
-            out.push((model.terms[k].label(), involved.iter().map(|i| model.terms[*i].label()).collect()));
+            out.push((
+                model.terms[k].label(),
+                involved.iter().map(|i| model.terms[*i].label()).collect(),
+            ));
         } else {
             basis.push((k, v.into_iter().map(|x| x / norm).collect()));
         }
@@ -191,7 +211,10 @@ mod tests {
             .map(|(set, names)| SelfCalibrationChoice {
                 set: *set,
                 parameters: if names.is_empty() {
-                    parameter_names(*set).iter().map(|s| s.to_string()).collect()
+                    parameter_names(*set)
+                        .iter()
+                        .map(|s| s.to_string())
+                        .collect()
                 } else {
                     names.iter().map(|s| s.to_string()).collect()
                 },
@@ -202,10 +225,16 @@ mod tests {
 
     #[test]
     fn full_ebner_and_full_brown_are_dependent_by_name() {
-        let m = model(&[(SelfCalibrationSet::Ebner12, &[]), (SelfCalibrationSet::Brown, &[])]);
+        let m = model(&[
+            (SelfCalibrationSet::Ebner12, &[]),
+            (SelfCalibrationSet::Brown, &[]),
+        ]);
         let deps = linear_dependencies(&m, [230.0, 230.0]);
         assert!(!deps.is_empty());
-        assert!(deps.iter().any(|(name, _)| name.starts_with("brown.")), "{deps:?}");
+        assert!(
+            deps.iter().any(|(name, _)| name.starts_with("brown.")),
+            "{deps:?}"
+        );
     }
 
     #[test]
@@ -213,7 +242,10 @@ mod tests {
         for m in [
             model(&[(SelfCalibrationSet::Ebner12, &[])]),
             model(&[(SelfCalibrationSet::Brown, &[])]),
-            model(&[(SelfCalibrationSet::Ebner12, &[]), (SelfCalibrationSet::Brown, &["k1", "k2", "dx0", "dy0"])]),
+            model(&[
+                (SelfCalibrationSet::Ebner12, &[]),
+                (SelfCalibrationSet::Brown, &["k1", "k2", "dx0", "dy0"]),
+            ]),
         ] {
             assert!(linear_dependencies(&m, [230.0, 230.0]).is_empty());
         }

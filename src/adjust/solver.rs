@@ -8,9 +8,9 @@
 use nalgebra::DVector;
 
 use super::AdjustError;
-use super::reduced_factor::{FactorError, ReducedFactor};
 use super::evaluate::{State, cost};
 use super::problem::Problem;
+use super::reduced_factor::{FactorError, ReducedFactor};
 use super::result::IterationRecord;
 use super::schur::{PointBlock, ReducedSystem, assemble, back_substitute, covisibility_pattern};
 
@@ -49,7 +49,11 @@ pub fn column_name(problem: &Problem, col: usize) -> String {
     problem.globals[index].name.clone()
 }
 
-fn factor(problem: &Problem, fac: &mut ReducedFactor, sys: &ReducedSystem) -> Result<(), AdjustError> {
+fn factor(
+    problem: &Problem,
+    fac: &mut ReducedFactor,
+    sys: &ReducedSystem,
+) -> Result<(), AdjustError> {
     fac.factor(sys).map_err(|e| factor_error(problem, e))
 }
 
@@ -60,14 +64,21 @@ fn factor_error(problem: &Problem, e: FactorError) -> AdjustError {
             AdjustError::undetermined(
                 None,
                 vec![name.clone()],
-                format!("the normal equations are singular at {name}: the data cannot separate it from the other unknowns"),
+                format!(
+                    "the normal equations are singular at {name}: the data cannot separate it from the other unknowns"
+                ),
             )
         }
         FactorError::Numerical(message) => AdjustError::Numerical { message },
     }
 }
 
-fn apply(problem: &Problem, state: &State, dc: &DVector<f64>, dp: &[nalgebra::Vector3<f64>]) -> State {
+fn apply(
+    problem: &Problem,
+    state: &State,
+    dc: &DVector<f64>,
+    dp: &[nalgebra::Vector3<f64>],
+) -> State {
     let mut next = state.clone();
     let n_exp = problem.flight.exposures.len();
     for e in 0..n_exp {
@@ -88,7 +99,12 @@ fn apply(problem: &Problem, state: &State, dc: &DVector<f64>, dp: &[nalgebra::Ve
     next
 }
 
-fn scaled_step(sys: &ReducedSystem, points: &[Option<PointBlock>], dc: &DVector<f64>, dp: &[nalgebra::Vector3<f64>]) -> f64 {
+fn scaled_step(
+    sys: &ReducedSystem,
+    points: &[Option<PointBlock>],
+    dc: &DVector<f64>,
+    dp: &[nalgebra::Vector3<f64>],
+) -> f64 {
     let diag = sys.diagonal();
     let mut m: f64 = 0.0;
     for i in 0..dc.len() {
@@ -114,10 +130,13 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
     let mut iterations = 0;
     let (mut sys, mut points, mut current) = assemble(problem, &state, &pattern, 0.0);
     if !current.is_finite() {
-        return Err(AdjustError::Numerical { message: "the residuals at the initial values are not finite".into() });
+        return Err(AdjustError::Numerical {
+            message: "the residuals at the initial values are not finite".into(),
+        });
     }
     // Undamped first factorisation: a singular system is a refusal, not something to damp away.
-    let mut fac = ReducedFactor::new(&pattern, sys.n_exposures, sys.n_globals).map_err(|e| factor_error(problem, e))?;
+    let mut fac = ReducedFactor::new(&pattern, sys.n_exposures, sys.n_globals)
+        .map_err(|e| factor_error(problem, e))?;
     factor(problem, &mut fac, &sys)?;
     let mut reason = String::from("iteration limit");
     let mut measured = f64::NAN;
@@ -131,21 +150,41 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
         let candidate = apply(problem, &state, &dc, &dp);
         let new_cost = cost(problem, &candidate);
         let accepted = new_cost.is_finite() && new_cost <= current * (1.0 + 1e-12);
-        history.push(IterationRecord { iteration: iterations, cost: if accepted { new_cost } else { current }, damping: lambda, max_scaled_step: step, accepted });
+        history.push(IterationRecord {
+            iteration: iterations,
+            cost: if accepted { new_cost } else { current },
+            damping: lambda,
+            max_scaled_step: step,
+            accepted,
+        });
         if accepted {
             let change = (current - new_cost).abs() / current.max(f64::MIN_POSITIVE);
             state = candidate;
             current = new_cost;
-            lambda = if lambda > 0.0 { (lambda / 10.0).max(1e-9) } else { 0.0 };
+            lambda = if lambda > 0.0 {
+                (lambda / 10.0).max(1e-9)
+            } else {
+                0.0
+            };
             if step < STEP_TOLERANCE {
-                (reason, measured, threshold, converged) = ("step below tolerance".into(), step, STEP_TOLERANCE, true);
+                (reason, measured, threshold, converged) =
+                    ("step below tolerance".into(), step, STEP_TOLERANCE, true);
             } else if change < COST_TOLERANCE {
-                (reason, measured, threshold, converged) = ("cost change below tolerance".into(), change, COST_TOLERANCE, true);
+                (reason, measured, threshold, converged) = (
+                    "cost change below tolerance".into(),
+                    change,
+                    COST_TOLERANCE,
+                    true,
+                );
             }
         } else {
             lambda = if lambda == 0.0 { 1e-4 } else { lambda * 10.0 };
             if lambda > 1e12 {
-                return Err(AdjustError::Diverged { iterations, cost: current, message: "no step reduces vᵀPv even with strong damping".into() });
+                return Err(AdjustError::Diverged {
+                    iterations,
+                    cost: current,
+                    message: "no step reduces vᵀPv even with strong damping".into(),
+                });
             }
         }
         if converged && history.last().is_some_and(|h| h.damping == 0.0) {
@@ -153,7 +192,12 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
             // negligible step earlier) serve the statistics; vᵀPv is the one at `state`.
             break;
         }
-        let (s, p, c) = assemble(problem, &state, &pattern, if converged { 0.0 } else { lambda });
+        let (s, p, c) = assemble(
+            problem,
+            &state,
+            &pattern,
+            if converged { 0.0 } else { lambda },
+        );
         (sys, points) = (s, p);
         if !converged {
             current = c;
@@ -164,7 +208,23 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
         }
     }
     if !converged {
-        return Err(AdjustError::Diverged { iterations, cost: current, message: format!("not converged within {max_iterations} iterations") });
+        return Err(AdjustError::Diverged {
+            iterations,
+            cost: current,
+            message: format!("not converged within {max_iterations} iterations"),
+        });
     }
-    Ok(Solution { state, cost: current, iterations, converged, reason, measured, threshold, history, system: sys, points, factor: fac })
+    Ok(Solution {
+        state,
+        cost: current,
+        iterations,
+        converged,
+        reason,
+        measured,
+        threshold,
+        history,
+        system: sys,
+        points,
+        factor: fac,
+    })
 }

@@ -7,8 +7,8 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 
 use super::evaluate::{PriorRow, State, frames, image_row, prior_rows};
 use super::problem::{GROUP_IMAGE, Problem};
-use super::schur::PointBlock;
 use super::reduced_factor::CameraCofactors;
+use super::schur::PointBlock;
 use super::solver::Solution;
 
 /// Covariances (cofactors: multiply by σ0² for variances).
@@ -67,7 +67,12 @@ fn point_columns(block: &PointBlock, m6: usize) -> Vec<(usize, nalgebra::RowVect
 
 /// Cofactor matrices of all unknowns.
 pub fn cofactors(solution: &Solution, n_exposures: usize) -> Result<Cofactors, super::AdjustError> {
-    let camera = solution.factor.cofactors().map_err(|e| super::AdjustError::Numerical { message: format!("covariance: {e:?}") })?;
+    let camera = solution
+        .factor
+        .cofactors()
+        .map_err(|e| super::AdjustError::Numerical {
+            message: format!("covariance: {e:?}"),
+        })?;
     let m6 = 6 * n_exposures;
     let points = solution
         .points
@@ -89,7 +94,12 @@ pub fn cofactors(solution: &Solution, n_exposures: usize) -> Result<Cofactors, s
 }
 
 /// Q_pc row block of point j against camera column `col`: −V⁻¹ Σ_b w_bᵀ Q[b, col].
-fn q_point_camera(block: &PointBlock, cols: &[(usize, nalgebra::RowVector3<f64>)], q: &CameraCofactors, col: usize) -> Vector3<f64> {
+fn q_point_camera(
+    block: &PointBlock,
+    cols: &[(usize, nalgebra::RowVector3<f64>)],
+    q: &CameraCofactors,
+    col: usize,
+) -> Vector3<f64> {
     let mut s = Vector3::zeros();
     for (cb, wb) in cols {
         s += wb.transpose() * q[(*cb, col)];
@@ -98,7 +108,12 @@ fn q_point_camera(block: &PointBlock, cols: &[(usize, nalgebra::RowVector3<f64>)
 }
 
 /// Redundancy numbers and whitened residuals of every observation at the solution.
-pub fn observation_statistics(problem: &Problem, state: &State, solution: &Solution, q: &Cofactors) -> Vec<ObservationStatistic> {
+pub fn observation_statistics(
+    problem: &Problem,
+    state: &State,
+    solution: &Solution,
+    q: &Cofactors,
+) -> Vec<ObservationStatistic> {
     let n_exp = problem.flight.exposures.len();
     let m6 = 6 * n_exp;
     let (active, _) = problem.active_columns();
@@ -110,7 +125,10 @@ pub fn observation_statistics(problem: &Problem, state: &State, solution: &Solut
         let cols = point_columns(block, m6);
         let qpp = q.points[j].unwrap_or_default();
         // Q_pc of this point against each of its camera-side columns, computed once.
-        let qpc: rustc_hash::FxHashMap<usize, Vector3<f64>> = cols.iter().map(|(c, _)| (*c, q_point_camera(block, &cols, qc, *c))).collect();
+        let qpc: rustc_hash::FxHashMap<usize, Vector3<f64>> = cols
+            .iter()
+            .map(|(c, _)| (*c, q_point_camera(block, &cols, qc, *c)))
+            .collect();
         for &i in &problem.point_observations[j] {
             if problem.removed[i] {
                 continue;
@@ -118,7 +136,9 @@ pub fn observation_statistics(problem: &Problem, state: &State, solution: &Solut
             let row = image_row(problem, state, &frames, i);
             let e = problem.flight.observations[i].exposure;
             // Camera-side entries of this row: exposure 6 + active globals.
-            let mut jc: Vec<(usize, nalgebra::Vector2<f64>)> = (0..6).map(|a| (6 * e + a, row.j_exposure.column(a).into_owned())).collect();
+            let mut jc: Vec<(usize, nalgebra::Vector2<f64>)> = (0..6)
+                .map(|a| (6 * e + a, row.j_exposure.column(a).into_owned()))
+                .collect();
             for (g, v) in &row.j_globals[..row.n_globals] {
                 if let Some(c) = active[*g] {
                     jc.push((m6 + c, *v));
@@ -151,11 +171,19 @@ pub fn observation_statistics(problem: &Problem, state: &State, solution: &Solut
     out
 }
 
-fn prior_statistic(row: &PriorRow, problem: &Problem, q: &Cofactors, m6: usize, active: &[Option<usize>]) -> ObservationStatistic {
+fn prior_statistic(
+    row: &PriorRow,
+    problem: &Problem,
+    q: &Cofactors,
+    m6: usize,
+    active: &[Option<usize>],
+) -> ObservationStatistic {
     let qc = &q.camera;
     let mut m = Matrix3::zeros();
     if let Some(e) = row.exposure {
-        let mut jc: Vec<(usize, Vector3<f64>)> = (0..6).map(|a| (6 * e + a, row.j_exposure.column(a).into_owned())).collect();
+        let mut jc: Vec<(usize, Vector3<f64>)> = (0..6)
+            .map(|a| (6 * e + a, row.j_exposure.column(a).into_owned()))
+            .collect();
         for (g, v) in &row.j_globals {
             if let Some(c) = active[*g] {
                 jc.push((m6 + c, *v));

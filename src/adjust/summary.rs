@@ -35,42 +35,80 @@ impl Adjusted<'_, '_> {
     /// σ of global `g` (None where held).
     pub fn global_sigma(&self, g: usize) -> Option<f64> {
         let (cols, _) = self.problem.active_columns();
-        cols[g].map(|c| self.sigma0 * self.q.camera[(self.n6() + c, self.n6() + c)].max(0.0).sqrt())
+        cols[g].map(|c| {
+            self.sigma0
+                * self.q.camera[(self.n6() + c, self.n6() + c)]
+                    .max(0.0)
+                    .sqrt()
+        })
     }
 
     /// t quantile for the parameter tests.
     pub fn t_critical(&self) -> f64 {
         let level = self.problem.flight.options.significance_level;
         let dof = self.redundancy.max(1) as f64;
-        StudentsT::new(0.0, 1.0, dof).map(|t| t.inverse_cdf(1.0 - level / 2.0)).unwrap_or(1.96)
+        StudentsT::new(0.0, 1.0, dof)
+            .map(|t| t.inverse_cdf(1.0 - level / 2.0))
+            .unwrap_or(1.96)
     }
 
     fn tested(&self, g: usize, unit: f64) -> TestedEstimate {
         if let Some((_, value, sigma, t)) = self.eliminated.iter().find(|e| e.0 == g) {
             let _ = value;
-            return TestedEstimate { value: 0.0, sigma: sigma / unit, significant: false, eliminated: true, t: *t };
+            return TestedEstimate {
+                value: 0.0,
+                sigma: sigma / unit,
+                significant: false,
+                eliminated: true,
+                t: *t,
+            };
         }
         let value = self.state.globals[g];
         let sigma = self.global_sigma(g).unwrap_or(0.0);
         let t = if sigma > 0.0 { value / sigma } else { 0.0 };
-        TestedEstimate { value: value / unit, sigma: sigma / unit, significant: t.abs() > self.t_critical(), eliminated: false, t }
+        TestedEstimate {
+            value: value / unit,
+            sigma: sigma / unit,
+            significant: t.abs() > self.t_critical(),
+            eliminated: false,
+            t,
+        }
     }
 }
 
 pub fn sigma0_test(sigma0: f64, redundancy: i64, level: f64) -> Sigma0Test {
     let r = redundancy.max(1) as f64;
     let chi = ChiSquared::new(r).ok();
-    let lower = chi.as_ref().map(|c| c.inverse_cdf(level / 2.0)).unwrap_or(0.0);
-    let upper = chi.as_ref().map(|c| c.inverse_cdf(1.0 - level / 2.0)).unwrap_or(f64::INFINITY);
+    let lower = chi
+        .as_ref()
+        .map(|c| c.inverse_cdf(level / 2.0))
+        .unwrap_or(0.0);
+    let upper = chi
+        .as_ref()
+        .map(|c| c.inverse_cdf(1.0 - level / 2.0))
+        .unwrap_or(f64::INFINITY);
     let statistic = r * sigma0 * sigma0;
-    Sigma0Test { statistic, lower, upper, level, passed: redundancy > 0 && statistic >= lower && statistic <= upper }
+    Sigma0Test {
+        statistic,
+        lower,
+        upper,
+        level,
+        passed: redundancy > 0 && statistic >= lower && statistic <= upper,
+    }
 }
 
 pub fn boresight(a: &Adjusted) -> Option<Boresight> {
     let b = a.problem.boresight?;
     let u = a.problem.flight.angle_unit.to_rad();
-    let est = |k: usize| Estimate { value: a.state.globals[b + k] / u, sigma: a.global_sigma(b + k).unwrap_or(0.0) / u };
-    Some(Boresight { omega: est(0), phi: est(1), kappa: est(2) })
+    let est = |k: usize| Estimate {
+        value: a.state.globals[b + k] / u,
+        sigma: a.global_sigma(b + k).unwrap_or(0.0) / u,
+    };
+    Some(Boresight {
+        omega: est(0),
+        phi: est(1),
+        kappa: est(2),
+    })
 }
 
 pub fn position_offsets(a: &Adjusted) -> Vec<PositionOffsetGroup> {
@@ -80,7 +118,10 @@ pub fn position_offsets(a: &Adjusted) -> Vec<PositionOffsetGroup> {
         if let Some(i) = groups.iter().position(|g| g.group == name) {
             return i;
         }
-        groups.push(PositionOffsetGroup { group: name.to_string(), ..Default::default() });
+        groups.push(PositionOffsetGroup {
+            group: name.to_string(),
+            ..Default::default()
+        });
         groups.len() - 1
     }
     for (g, param) in p.globals.iter().enumerate() {
@@ -88,12 +129,20 @@ pub fn position_offsets(a: &Adjusted) -> Vec<PositionOffsetGroup> {
             GlobalKind::PositionOffset { group, axis } => {
                 let i = group_of(&mut groups, &p.position_groups[group].name);
                 let t = Some(a.tested(g, 1.0));
-                match axis { 0 => groups[i].a0 = t, 1 => groups[i].b0 = t, _ => groups[i].c0 = t }
+                match axis {
+                    0 => groups[i].a0 = t,
+                    1 => groups[i].b0 = t,
+                    _ => groups[i].c0 = t,
+                }
             }
             GlobalKind::PositionDrift { group, axis } => {
                 let i = group_of(&mut groups, &p.position_drift_groups[group].name);
                 let t = Some(a.tested(g, 1.0));
-                match axis { 0 => groups[i].a1 = t, 1 => groups[i].b1 = t, _ => groups[i].c1 = t }
+                match axis {
+                    0 => groups[i].a1 = t,
+                    1 => groups[i].b1 = t,
+                    _ => groups[i].c1 = t,
+                }
             }
             _ => {}
         }
@@ -111,12 +160,19 @@ pub fn attitude_drifts(a: &Adjusted) -> Vec<AttitudeDriftGroup> {
             let i = match out.iter().position(|x| &x.group == name) {
                 Some(i) => i,
                 None => {
-                    out.push(AttitudeDriftGroup { group: name.clone(), ..Default::default() });
+                    out.push(AttitudeDriftGroup {
+                        group: name.clone(),
+                        ..Default::default()
+                    });
                     out.len() - 1
                 }
             };
             let t = Some(a.tested(g, u));
-            match axis { 0 => out[i].u1 = t, 1 => out[i].v1 = t, _ => out[i].w1 = t }
+            match axis {
+                0 => out[i].u1 = t,
+                1 => out[i].v1 = t,
+                _ => out[i].w1 = t,
+            }
         }
     }
     out
@@ -134,12 +190,25 @@ pub fn attitude_offsets(a: &Adjusted) -> Vec<AttitudeOffsetGroup> {
     let n6 = a.n6();
     let crit = a.t_critical();
     let free = p.free_strips();
-    let mut out: Vec<AttitudeOffsetGroup> = p.strips.iter().map(|s| AttitudeOffsetGroup { group: s.clone(), ..Default::default() }).collect();
+    let mut out: Vec<AttitudeOffsetGroup> = p
+        .strips
+        .iter()
+        .map(|s| AttitudeOffsetGroup {
+            group: s.clone(),
+            ..Default::default()
+        })
+        .collect();
     for axis in 0..3 {
-        let Some(start) = p.strip_offsets[axis] else { continue };
+        let Some(start) = p.strip_offsets[axis] else {
+            continue;
+        };
         for (s, group) in out.iter_mut().enumerate() {
             // Coefficient vector over the free parameters of this axis.
-            let coef: Vec<(usize, f64)> = if s < free { vec![(start + s, 1.0)] } else { (0..free).map(|k| (start + k, -1.0)).collect() };
+            let coef: Vec<(usize, f64)> = if s < free {
+                vec![(start + s, 1.0)]
+            } else {
+                (0..free).map(|k| (start + k, -1.0)).collect()
+            };
             let value: f64 = coef.iter().map(|(g, c)| c * a.state.globals[*g]).sum();
             let mut var = 0.0;
             for (g1, c1) in &coef {
@@ -151,8 +220,18 @@ pub fn attitude_offsets(a: &Adjusted) -> Vec<AttitudeOffsetGroup> {
             }
             let sigma = a.sigma0 * var.max(0.0).sqrt();
             let t = if sigma > 0.0 { value / sigma } else { 0.0 };
-            let est = Some(TestedEstimate { value: value / u, sigma: sigma / u, significant: t.abs() > crit, eliminated: false, t });
-            match axis { 0 => group.u0 = est, 1 => group.v0 = est, _ => group.w0 = est }
+            let est = Some(TestedEstimate {
+                value: value / u,
+                sigma: sigma / u,
+                significant: t.abs() > crit,
+                eliminated: false,
+                t,
+            });
+            match axis {
+                0 => group.u0 = est,
+                1 => group.v0 = est,
+                _ => group.w0 = est,
+            }
         }
     }
     out
@@ -160,8 +239,16 @@ pub fn attitude_offsets(a: &Adjusted) -> Vec<AttitudeOffsetGroup> {
 
 pub fn lever_arm(a: &Adjusted) -> Option<LeverArm> {
     let start = a.problem.lever_arm?;
-    let body_m = [a.tested(start, 1.0), a.tested(start + 1, 1.0), a.tested(start + 2, 1.0)];
-    let offsets = a.problem.globals.iter().position(|g| matches!(g.kind, GlobalKind::PositionOffset { group: 0, axis: 0 }));
+    let body_m = [
+        a.tested(start, 1.0),
+        a.tested(start + 1, 1.0),
+        a.tested(start + 2, 1.0),
+    ];
+    let offsets = a
+        .problem
+        .globals
+        .iter()
+        .position(|g| matches!(g.kind, GlobalKind::PositionOffset { group: 0, axis: 0 }));
     let correlation_with_offsets = offsets.map(|o| {
         let mut c = [0.0; 3];
         for (axis, slot) in c.iter_mut().enumerate() {
@@ -169,7 +256,10 @@ pub fn lever_arm(a: &Adjusted) -> Option<LeverArm> {
         }
         c
     });
-    Some(LeverArm { body_m, correlation_with_offsets })
+    Some(LeverArm {
+        body_m,
+        correlation_with_offsets,
+    })
 }
 
 fn correlation(a: &Adjusted, g1: usize, g2: usize) -> Option<f64> {
@@ -184,9 +274,18 @@ fn correlation(a: &Adjusted, g1: usize, g2: usize) -> Option<f64> {
 pub fn calibration_correlation(a: &Adjusted) -> CalibrationCorrelation {
     let p = a.problem;
     let (cols, _) = p.active_columns();
-    let idx: Vec<usize> = (0..p.globals.len()).filter(|g| cols[*g].is_some()).collect();
+    let idx: Vec<usize> = (0..p.globals.len())
+        .filter(|g| cols[*g].is_some())
+        .collect();
     let names = idx.iter().map(|g| p.globals[*g].name.clone()).collect();
-    let matrix = idx.iter().map(|g1| idx.iter().map(|g2| correlation(a, *g1, *g2).unwrap_or(0.0)).collect()).collect();
+    let matrix = idx
+        .iter()
+        .map(|g1| {
+            idx.iter()
+                .map(|g2| correlation(a, *g1, *g2).unwrap_or(0.0))
+                .collect()
+        })
+        .collect();
     CalibrationCorrelation { names, matrix }
 }
 
@@ -199,31 +298,56 @@ pub fn self_calibration(a: &Adjusted) -> SelfCalibrationResult {
         .enumerate()
         .map(|(k, term)| {
             let t = a.tested(p.self_calibration_start + k, 1.0);
-            SelfCalibrationParameter { set: term.set.name().into(), name: term.name.into(), value: t.value, sigma: t.sigma, significant: t.significant, eliminated: t.eliminated, t: t.t }
+            SelfCalibrationParameter {
+                set: term.set.name().into(),
+                name: term.name.into(),
+                value: t.value,
+                sigma: t.sigma,
+                significant: t.significant,
+                eliminated: t.eliminated,
+                t: t.t,
+            }
         })
         .collect();
     let values = &a.state.globals[p.self_calibration_start..p.self_calibration_start + model.len()];
-    SelfCalibrationResult { parameters, deformation_grid: deformation_grid(p, values) }
+    SelfCalibrationResult {
+        parameters,
+        deformation_grid: deformation_grid(p, values),
+    }
 }
 
 /// (Δx, Δy) on a 9 × 9 grid over the format, in µm.
 pub fn deformation_grid(p: &Problem, values: &[f64]) -> DeformationGrid {
     let cam = &p.flight.camera;
     let n = 9;
-    let x_mm: Vec<f64> = (0..n).map(|j| cam.format_mm[0] * (j as f64 / (n - 1) as f64 - 0.5)).collect();
-    let y_mm: Vec<f64> = (0..n).map(|i| cam.format_mm[1] * (i as f64 / (n - 1) as f64 - 0.5)).collect();
+    let x_mm: Vec<f64> = (0..n)
+        .map(|j| cam.format_mm[0] * (j as f64 / (n - 1) as f64 - 0.5))
+        .collect();
+    let y_mm: Vec<f64> = (0..n)
+        .map(|i| cam.format_mm[1] * (i as f64 / (n - 1) as f64 - 0.5))
+        .collect();
     let mut dx_um = vec![vec![0.0; n]; n];
     let mut dy_um = vec![vec![0.0; n]; n];
     let mut max_um: f64 = 0.0;
     for (i, y) in y_mm.iter().enumerate() {
         for (j, x) in x_mm.iter().enumerate() {
-            let (dx, dy) = p.self_calibration.correction(x - cam.principal_point_mm[0], y - cam.principal_point_mm[1], values);
+            let (dx, dy) = p.self_calibration.correction(
+                x - cam.principal_point_mm[0],
+                y - cam.principal_point_mm[1],
+                values,
+            );
             dx_um[i][j] = dx * 1000.0;
             dy_um[i][j] = dy * 1000.0;
             max_um = max_um.max((dx * dx + dy * dy).sqrt() * 1000.0);
         }
     }
-    DeformationGrid { x_mm, y_mm, dx_um, dy_um, max_um }
+    DeformationGrid {
+        x_mm,
+        y_mm,
+        dx_um,
+        dy_um,
+        max_um,
+    }
 }
 
 /// Adjusted camera attitudes with σ propagated from body attitude and boresight.
@@ -232,7 +356,9 @@ pub fn exposures(a: &Adjusted) -> Vec<ExposureResult> {
     let u = p.flight.angle_unit.to_rad();
     let q = &a.q.camera;
     let (cols, _) = p.active_columns();
-    let bore_cols: Option<[usize; 3]> = p.boresight.and_then(|b| Some([cols[b]?, cols[b + 1]?, cols[b + 2]?]));
+    let bore_cols: Option<[usize; 3]> = p
+        .boresight
+        .and_then(|b| Some([cols[b]?, cols[b + 1]?, cols[b + 2]?]));
     let bore = a.state.boresight(p);
     p.flight
         .exposures
@@ -247,7 +373,13 @@ pub fn exposures(a: &Adjusted) -> Vec<ExposureResult> {
             let h = 1e-7;
             for k in 0..6 {
                 let (mut b1, mut b2, mut r1, mut r2) = (body, body, bore, bore);
-                if k < 3 { b1[k] += h; b2[k] -= h; } else { r1[k - 3] += h; r2[k - 3] -= h; }
+                if k < 3 {
+                    b1[k] += h;
+                    b2[k] -= h;
+                } else {
+                    r1[k - 3] += h;
+                    r2[k - 3] -= h;
+                }
                 let (f1, f2) = (cam(b1, r1), cam(b2, r2));
                 for i in 0..3 {
                     jac[(i, k)] = super::rotation::angle_difference(f1[i], f2[i]) / (2.0 * h);
@@ -266,7 +398,8 @@ pub fn exposures(a: &Adjusted) -> Vec<ExposureResult> {
                 strip: exp.strip.clone(),
                 position: [pos.x, pos.y, pos.z],
                 attitude: att.map(|v| v / u),
-                sigma_position_m: [0, 1, 2].map(|k| a.sigma0 * q[(6 * e + k, 6 * e + k)].max(0.0).sqrt()),
+                sigma_position_m: [0, 1, 2]
+                    .map(|k| a.sigma0 * q[(6 * e + k, 6 * e + k)].max(0.0).sqrt()),
                 sigma_attitude: [0, 1, 2].map(|k| a.sigma0 * qa[(k, k)].max(0.0).sqrt() / u),
             }
         })
@@ -283,13 +416,22 @@ pub fn object_points(a: &Adjusted) -> Vec<ObjectPointResult> {
         .map(|(j, pt)| {
             let x = a.state.points[j] + p.origin;
             let q = a.q.points[j].unwrap_or_else(Matrix3::zeros);
-            let role = if pt.is_control() { "control" } else if pt.is_check() { "check" } else { "tie" };
+            let role = if pt.is_control() {
+                "control"
+            } else if pt.is_check() {
+                "check"
+            } else {
+                "tie"
+            };
             ObjectPointResult {
                 id: pt.id.clone(),
                 role: role.into(),
                 xyz: [x.x, x.y, x.z],
                 sigma_m: [0, 1, 2].map(|k| a.sigma0 * q[(k, k)].max(0.0).sqrt()),
-                rays: p.point_observations[j].iter().filter(|i| !p.removed[**i]).count(),
+                rays: p.point_observations[j]
+                    .iter()
+                    .filter(|i| !p.removed[**i])
+                    .count(),
             }
         })
         .collect()
@@ -306,12 +448,30 @@ pub fn check_points(a: &Adjusted) -> CheckPoints {
         }
         let Some(known) = pt.xyz else { continue };
         let d = a.state.points[j] + p.origin - Vector3::from(known);
-        integrated.push(CheckPointDifference { id: pt.id.clone(), d_m: [d.x, d.y, d.z], rays: p.point_observations[j].iter().filter(|i| !p.removed[**i]).count() });
+        integrated.push(CheckPointDifference {
+            id: pt.id.clone(),
+            d_m: [d.x, d.y, d.z],
+            rays: p.point_observations[j]
+                .iter()
+                .filter(|i| !p.removed[**i])
+                .count(),
+        });
     }
-    let calibration = Calibration { boresight_rad: a.state.boresight(p), position_offset_m: None, self_calibration: None };
+    let calibration = Calibration {
+        boresight_rad: a.state.boresight(p),
+        position_offset_m: None,
+        self_calibration: None,
+    };
     CheckPoints {
-        direct_georeferencing: direct_georeferencing(p.flight, &calibration, PointSelection::CheckPoints),
-        integrated: CheckPointSet { rms_m: rms(&integrated), points: integrated },
+        direct_georeferencing: direct_georeferencing(
+            p.flight,
+            &calibration,
+            PointSelection::CheckPoints,
+        ),
+        integrated: CheckPointSet {
+            rms_m: rms(&integrated),
+            points: integrated,
+        },
     }
 }
 
@@ -339,16 +499,40 @@ pub fn reliability(a: &Adjusted) -> Reliability {
                 let sigma = pt.sigma_m.unwrap_or([0.0; 3]);
                 let vf = p.variance_factors[3].sqrt();
                 let r: [f64; 3] = [s.redundancy[0], s.redundancy[1], s.redundancy[2]];
-                let mdb = [0, 1, 2].map(|k| if r[k] > 1e-9 { sigma[k] * vf * DELTA0 / r[k].sqrt() } else { f64::INFINITY });
-                control_points.push(ReliabilityEntry { kind: "control".into(), exposure: None, point: Some(pt.id.clone()), redundancy_number: r, mdb: mdb.map(|m| if m.is_finite() { m } else { -1.0 }) });
+                let mdb = [0, 1, 2].map(|k| {
+                    if r[k] > 1e-9 {
+                        sigma[k] * vf * DELTA0 / r[k].sqrt()
+                    } else {
+                        f64::INFINITY
+                    }
+                });
+                control_points.push(ReliabilityEntry {
+                    kind: "control".into(),
+                    exposure: None,
+                    point: Some(pt.id.clone()),
+                    redundancy_number: r,
+                    mdb: mdb.map(|m| if m.is_finite() { m } else { -1.0 }),
+                });
             }
             _ => {}
         }
     }
     control_points.sort_by(|x, y| {
-        let mx = x.redundancy_number.iter().cloned().fold(f64::INFINITY, f64::min);
-        let my = y.redundancy_number.iter().cloned().fold(f64::INFINITY, f64::min);
+        let mx = x
+            .redundancy_number
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min);
+        let my = y
+            .redundancy_number
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min);
         mx.total_cmp(&my)
     });
-    Reliability { control_points, min_image_redundancy_number: min_r, max_image_mdb_mm: max_mdb }
+    Reliability {
+        control_points,
+        min_image_redundancy_number: min_r,
+        max_image_mdb_mm: max_mdb,
+    }
 }

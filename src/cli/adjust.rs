@@ -40,7 +40,8 @@ pub struct AdjustArgs {
 /// Reads, validates with the command-line overrides and adjusts one document.
 pub fn adjust_file(path: &Path, args: &AdjustArgs) -> Result<AdjustmentResult, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut doc = parse_document(&bytes).map_err(|e| format!("{}: refused: {e}", path.display()))?;
+    let mut doc =
+        parse_document(&bytes).map_err(|e| format!("{}: refused: {e}", path.display()))?;
     let adj = doc.adjustment.get_or_insert_with(Default::default);
     if args.snoop {
         adj.snooping = Some(true);
@@ -52,12 +53,23 @@ pub fn adjust_file(path: &Path, args: &AdjustArgs) -> Result<AdjustmentResult, S
         adj.variance_components = Some(true);
     }
     if let Some(sets) = &args.self_calibration {
-        adj.self_calibration = Some(sets.iter().filter(|s| s.as_str() != "none").map(|s| SelfCalibrationSpec::Set(s.clone())).collect());
+        adj.self_calibration = Some(
+            sets.iter()
+                .filter(|s| s.as_str() != "none")
+                .map(|s| SelfCalibrationSpec::Set(s.clone()))
+                .collect(),
+        );
     }
-    let flight = validate_document(&doc, &FlightDefaults::default()).map_err(|e| format!("{}: refused: {e}", path.display()))?;
+    let flight = validate_document(&doc, &FlightDefaults::default())
+        .map_err(|e| format!("{}: refused: {e}", path.display()))?;
     // A panic in the engine fails this flight, not the batch.
     std::panic::catch_unwind(|| adjust(&flight))
-        .map_err(|_| format!("{}: internal error in the adjustment engine", path.display()))?
+        .map_err(|_| {
+            format!(
+                "{}: internal error in the adjustment engine",
+                path.display()
+            )
+        })?
         .map_err(|e| format!("{}: {e}", path.display()))
 }
 
@@ -70,7 +82,9 @@ fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|f| {
                     let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
-                    name.ends_with(".json") && !name.ends_with(".truth.json") && !name.ends_with(".result.json")
+                    name.ends_with(".json")
+                        && !name.ends_with(".truth.json")
+                        && !name.ends_with(".result.json")
                 })
                 .collect();
             files.sort();
@@ -83,7 +97,11 @@ fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
 }
 
 fn to_json(result: &AdjustmentResult, compact: bool) -> String {
-    let s = if compact { serde_json::to_string(result) } else { serde_json::to_string_pretty(result) };
+    let s = if compact {
+        serde_json::to_string(result)
+    } else {
+        serde_json::to_string_pretty(result)
+    };
     s.unwrap_or_else(|e| format!("{{\"error\": \"serialisation failed: {e}\"}}"))
 }
 
@@ -104,7 +122,9 @@ pub fn run(args: AdjustArgs) -> ExitCode {
             Ok(result) => {
                 let text = to_json(&result, args.compact);
                 let written = match &args.output {
-                    Some(o) => std::fs::write(o, text + "\n").map_err(|e| format!("{}: {e}", o.display())),
+                    Some(o) => {
+                        std::fs::write(o, text + "\n").map_err(|e| format!("{}: {e}", o.display()))
+                    }
                     None => {
                         use std::io::Write;
                         writeln!(std::io::stdout(), "{text}").map_err(|e| e.to_string())
@@ -134,7 +154,9 @@ pub fn run(args: AdjustArgs) -> ExitCode {
         .filter_map(|f| match adjust_file(f, &args) {
             Ok(result) => {
                 let path = dir.join(format!("{}.result.json", result.flight_id));
-                std::fs::write(&path, to_json(&result, args.compact) + "\n").err().map(|e| format!("{}: {e}", path.display()))
+                std::fs::write(&path, to_json(&result, args.compact) + "\n")
+                    .err()
+                    .map(|e| format!("{}: {e}", path.display()))
             }
             Err(e) => Some(e),
         })
@@ -148,5 +170,9 @@ pub fn run(args: AdjustArgs) -> ExitCode {
         files.len(),
         started.elapsed().as_secs_f64()
     );
-    if failures.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+    if failures.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }

@@ -7,7 +7,11 @@ pub mod simulate;
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
-#[command(name = "dgcal", version, about = "GNSS/INS camera system calibration monitoring")]
+#[command(
+    name = "dgcal",
+    version,
+    about = "GNSS/INS camera system calibration monitoring"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,

@@ -14,7 +14,10 @@ pub enum FlightError {
 
 impl FlightError {
     pub fn invalid(pointer: impl Into<String>, message: impl Into<String>) -> Self {
-        Self::Invalid { pointer: pointer.into(), message: message.into() }
+        Self::Invalid {
+            pointer: pointer.into(),
+            message: message.into(),
+        }
     }
 
     /// The JSON pointer of the offending input.

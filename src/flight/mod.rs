@@ -20,4 +20,6 @@ pub use options::{
     AdjustmentOptions, AttitudeOffsetMode, BoresightMode, GroupMode, LeverArmMode,
     SelfCalibrationChoice, SelfCalibrationSet,
 };
-pub use validate::{FORMAT, FlightDefaults, merge_adjustment, parse_document, parse_flight, validate_document};
+pub use validate::{
+    FORMAT, FlightDefaults, merge_adjustment, parse_document, parse_flight, validate_document,
+};

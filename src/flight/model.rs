@@ -55,7 +55,10 @@ pub struct PriorSigmas {
 impl Default for PriorSigmas {
     fn default() -> Self {
         let gon = AngleUnit::Gon.to_rad();
-        Self { position_m: [0.1; 3], attitude_rad: [0.005 * gon; 3] }
+        Self {
+            position_m: [0.1; 3],
+            attitude_rad: [0.005 * gon; 3],
+        }
     }
 }
 

@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 
 use super::document::{AdjustmentDocument, FlightDocument, SelfCalibrationSpec};
 use super::error::FlightError;
-use super::model::{Camera, Exposure, Flight, GroundPoint, ImageObservation, PointRole, PriorSigmas};
+use super::model::{
+    Camera, Exposure, Flight, GroundPoint, ImageObservation, PointRole, PriorSigmas,
+};
 use super::options::{AdjustmentOptions, BoresightMode, SelfCalibrationChoice, SelfCalibrationSet};
 use crate::adjust::self_calibration::parameter_names;
 
@@ -27,7 +29,10 @@ pub fn parse_document(bytes: &[u8]) -> Result<FlightDocument, FlightError> {
     let de = &mut serde_json::Deserializer::from_slice(bytes);
     let doc: FlightDocument = serde_path_to_error::deserialize(de).map_err(|e| {
         let pointer = path_to_pointer(e.path());
-        FlightError::Malformed { pointer, message: e.inner().to_string() }
+        FlightError::Malformed {
+            pointer,
+            message: e.inner().to_string(),
+        }
     })?;
     Ok(doc)
 }
@@ -65,7 +70,10 @@ fn positive<const N: usize>(v: &[f64; N], pointer: &str) -> Result<(), FlightErr
     if v.iter().all(|x| x.is_finite() && *x > 0.0) {
         Ok(())
     } else {
-        Err(FlightError::invalid(pointer, "every sigma must be a finite number > 0"))
+        Err(FlightError::invalid(
+            pointer,
+            "every sigma must be a finite number > 0",
+        ))
     }
 }
 
@@ -75,13 +83,20 @@ pub fn validate_document(
     defaults: &FlightDefaults,
 ) -> Result<Flight, FlightError> {
     if doc.format != FORMAT {
-        return Err(FlightError::invalid("/format", format!("must be \"{FORMAT}\"")));
+        return Err(FlightError::invalid(
+            "/format",
+            format!("must be \"{FORMAT}\""),
+        ));
     }
-    for (value, pointer) in [(&doc.installation, "/installation"), (&doc.flight_id, "/flight_id")]
-    {
+    for (value, pointer) in [
+        (&doc.installation, "/installation"),
+        (&doc.flight_id, "/flight_id"),
+    ] {
         let ok = !value.is_empty()
             && value.len() <= 128
-            && value.chars().all(|c| c.is_ascii_alphanumeric() || "-_.+".contains(c));
+            && value
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_.+".contains(c));
         if !ok {
             return Err(FlightError::invalid(
                 pointer,
@@ -95,7 +110,10 @@ pub fn validate_document(
 
     let cam = &doc.camera;
     if !(cam.focal_length_mm.is_finite() && cam.focal_length_mm > 0.0) {
-        return Err(FlightError::invalid("/camera/focal_length_mm", "must be > 0"));
+        return Err(FlightError::invalid(
+            "/camera/focal_length_mm",
+            "must be > 0",
+        ));
     }
     finite(&cam.principal_point_mm, "/camera/principal_point_mm")?;
     positive(&cam.format_mm, "/camera/format_mm")
@@ -114,7 +132,10 @@ pub fn validate_document(
     };
 
     if doc.exposures.is_empty() {
-        return Err(FlightError::invalid("/exposures", "needs at least one exposure"));
+        return Err(FlightError::invalid(
+            "/exposures",
+            "needs at least one exposure",
+        ));
     }
     let mut exposure_index = HashMap::new();
     let mut exposures = Vec::with_capacity(doc.exposures.len());
@@ -124,10 +145,16 @@ pub fn validate_document(
             return Err(FlightError::invalid(format!("{p}/id"), "must not be empty"));
         }
         if exposure_index.insert(e.id.as_str(), i).is_some() {
-            return Err(FlightError::invalid(format!("{p}/id"), format!("duplicate exposure id {:?}", e.id)));
+            return Err(FlightError::invalid(
+                format!("{p}/id"),
+                format!("duplicate exposure id {:?}", e.id),
+            ));
         }
         if !e.time_s.is_finite() {
-            return Err(FlightError::invalid(format!("{p}/time_s"), "must be finite"));
+            return Err(FlightError::invalid(
+                format!("{p}/time_s"),
+                "must be finite",
+            ));
         }
         if let Some(pos) = &e.position {
             finite(pos, &format!("{p}/position"))?;
@@ -163,21 +190,35 @@ pub fn validate_document(
             return Err(FlightError::invalid(format!("{p}/id"), "must not be empty"));
         }
         if point_index.insert(g.id.clone(), points.len()).is_some() {
-            return Err(FlightError::invalid(format!("{p}/id"), format!("duplicate ground point id {:?}", g.id)));
+            return Err(FlightError::invalid(
+                format!("{p}/id"),
+                format!("duplicate ground point id {:?}", g.id),
+            ));
         }
         finite(&g.xyz, &format!("{p}/xyz"))?;
         match (g.role, g.sigma_m) {
             (PointRole::Control, None) => {
-                return Err(FlightError::invalid(format!("{p}/sigma_m"), "a control point needs sigma_m"));
+                return Err(FlightError::invalid(
+                    format!("{p}/sigma_m"),
+                    "a control point needs sigma_m",
+                ));
             }
             (_, Some(s)) => positive(&s, &format!("{p}/sigma_m"))?,
             (PointRole::Check, None) => {}
         }
-        points.push(GroundPoint { id: g.id.clone(), role: Some(g.role), xyz: Some(g.xyz), sigma_m: g.sigma_m });
+        points.push(GroundPoint {
+            id: g.id.clone(),
+            role: Some(g.role),
+            xyz: Some(g.xyz),
+            sigma_m: g.sigma_m,
+        });
     }
 
     if doc.observations.is_empty() {
-        return Err(FlightError::invalid("/observations", "needs image observations"));
+        return Err(FlightError::invalid(
+            "/observations",
+            "needs image observations",
+        ));
     }
     if let Some(s) = doc.sigma_image_mm {
         if !(s.is_finite() && s > 0.0) {
@@ -189,25 +230,41 @@ pub fn validate_document(
     for (i, o) in doc.observations.iter().enumerate() {
         let p = format!("/observations/{i}");
         let Some(&exposure) = exposure_index.get(o.exposure.as_str()) else {
-            return Err(FlightError::invalid(format!("{p}/exposure"), format!("no exposure {:?} in /exposures", o.exposure)));
+            return Err(FlightError::invalid(
+                format!("{p}/exposure"),
+                format!("no exposure {:?} in /exposures", o.exposure),
+            ));
         };
         if o.point.is_empty() {
-            return Err(FlightError::invalid(format!("{p}/point"), "must not be empty"));
+            return Err(FlightError::invalid(
+                format!("{p}/point"),
+                "must not be empty",
+            ));
         }
         let point = *point_index.entry(o.point.clone()).or_insert_with(|| {
-            points.push(GroundPoint { id: o.point.clone(), role: None, xyz: None, sigma_m: None });
+            points.push(GroundPoint {
+                id: o.point.clone(),
+                role: None,
+                xyz: None,
+                sigma_m: None,
+            });
             points.len() - 1
         });
         if !seen_pairs.insert((exposure, point)) {
             return Err(FlightError::invalid(
                 format!("{p}/point"),
-                format!("point {:?} is measured twice in exposure {:?}", o.point, o.exposure),
+                format!(
+                    "point {:?} is measured twice in exposure {:?}",
+                    o.point, o.exposure
+                ),
             ));
         }
         finite(&o.xy_mm, &format!("{p}/xy_mm"))?;
         let sigma_mm = match (o.sigma_mm, doc.sigma_image_mm) {
             (Some(s), _) if s.is_finite() && s > 0.0 => s,
-            (Some(_), _) => return Err(FlightError::invalid(format!("{p}/sigma_mm"), "must be > 0")),
+            (Some(_), _) => {
+                return Err(FlightError::invalid(format!("{p}/sigma_mm"), "must be > 0"));
+            }
             (None, Some(s)) => s,
             (None, None) => {
                 return Err(FlightError::invalid(
@@ -216,7 +273,12 @@ pub fn validate_document(
                 ));
             }
         };
-        observations.push(ImageObservation { exposure, point, xy_mm: o.xy_mm, sigma_mm });
+        observations.push(ImageObservation {
+            exposure,
+            point,
+            xy_mm: o.xy_mm,
+            sigma_mm,
+        });
     }
 
     let options = resolve_options(doc, defaults, to_rad)?;
@@ -234,9 +296,15 @@ pub fn validate_document(
 }
 
 /// Merges the document's `adjustment` over the defaults, field by field.
-pub fn merge_adjustment(doc: &AdjustmentDocument, fallback: &AdjustmentDocument) -> AdjustmentDocument {
+pub fn merge_adjustment(
+    doc: &AdjustmentDocument,
+    fallback: &AdjustmentDocument,
+) -> AdjustmentDocument {
     AdjustmentDocument {
-        self_calibration: doc.self_calibration.clone().or_else(|| fallback.self_calibration.clone()),
+        self_calibration: doc
+            .self_calibration
+            .clone()
+            .or_else(|| fallback.self_calibration.clone()),
         position_offsets: doc.position_offsets.or(fallback.position_offsets),
         position_drift: doc.position_drift.or(fallback.position_drift),
         attitude_drift: doc.attitude_drift.or(fallback.attitude_drift),
@@ -246,7 +314,9 @@ pub fn merge_adjustment(doc: &AdjustmentDocument, fallback: &AdjustmentDocument)
         lever_arm: doc.lever_arm.or(fallback.lever_arm),
         snooping: doc.snooping.or(fallback.snooping),
         significance_level: doc.significance_level.or(fallback.significance_level),
-        eliminate_insignificant: doc.eliminate_insignificant.or(fallback.eliminate_insignificant),
+        eliminate_insignificant: doc
+            .eliminate_insignificant
+            .or(fallback.eliminate_insignificant),
         variance_components: doc.variance_components.or(fallback.variance_components),
         max_iterations: doc.max_iterations.or(fallback.max_iterations),
     }
@@ -258,7 +328,10 @@ fn resolve_options(
     to_rad: f64,
 ) -> Result<AdjustmentOptions, FlightError> {
     let empty = AdjustmentDocument::default();
-    let a = merge_adjustment(doc.adjustment.as_ref().unwrap_or(&empty), &defaults.adjustment);
+    let a = merge_adjustment(
+        doc.adjustment.as_ref().unwrap_or(&empty),
+        &defaults.adjustment,
+    );
     let base = AdjustmentOptions::default();
     let any_attitude = doc.exposures.iter().any(|e| e.attitude.is_some());
 
@@ -271,19 +344,29 @@ fn resolve_options(
         };
         let Some(set) = SelfCalibrationSet::from_name(name) else {
             return Err(FlightError::invalid(
-                if subset.is_some() { format!("{p}/set") } else { p },
+                if subset.is_some() {
+                    format!("{p}/set")
+                } else {
+                    p
+                },
                 format!("unknown self-calibration set {name:?} (ebner12, brown, gruen44)"),
             ));
         };
         if self_calibration.iter().any(|c| c.set == set) {
-            return Err(FlightError::invalid(p, format!("set {name} requested twice")));
+            return Err(FlightError::invalid(
+                p,
+                format!("set {name} requested twice"),
+            ));
         }
         let all = parameter_names(set);
         let parameters = match subset {
             None => all.iter().map(|s| s.to_string()).collect(),
             Some(list) => {
                 if list.is_empty() {
-                    return Err(FlightError::invalid(format!("{p}/parameters"), "must name at least one parameter"));
+                    return Err(FlightError::invalid(
+                        format!("{p}/parameters"),
+                        "must name at least one parameter",
+                    ));
                 }
                 for (j, n) in list.iter().enumerate() {
                     if !all.contains(&n.as_str()) {
@@ -293,7 +376,10 @@ fn resolve_options(
                         ));
                     }
                     if list[..j].contains(n) {
-                        return Err(FlightError::invalid(format!("{p}/parameters/{j}"), format!("{n:?} listed twice")));
+                        return Err(FlightError::invalid(
+                            format!("{p}/parameters/{j}"),
+                            format!("{n:?} listed twice"),
+                        ));
                     }
                 }
                 list.clone()
@@ -302,7 +388,11 @@ fn resolve_options(
         self_calibration.push(SelfCalibrationChoice { set, parameters });
     }
 
-    let boresight = a.boresight.unwrap_or(if any_attitude { BoresightMode::Estimate } else { BoresightMode::None });
+    let boresight = a.boresight.unwrap_or(if any_attitude {
+        BoresightMode::Estimate
+    } else {
+        BoresightMode::None
+    });
     if boresight == BoresightMode::Estimate && !any_attitude {
         return Err(FlightError::invalid(
             "/adjustment/boresight",
@@ -318,11 +408,17 @@ fn resolve_options(
     };
     let significance_level = a.significance_level.unwrap_or(base.significance_level);
     if !(significance_level > 0.0 && significance_level < 0.5) {
-        return Err(FlightError::invalid("/adjustment/significance_level", "must lie in (0, 0.5)"));
+        return Err(FlightError::invalid(
+            "/adjustment/significance_level",
+            "must lie in (0, 0.5)",
+        ));
     }
     let max_iterations = a.max_iterations.unwrap_or(base.max_iterations);
     if max_iterations == 0 || max_iterations > 1000 {
-        return Err(FlightError::invalid("/adjustment/max_iterations", "must lie in 1..=1000"));
+        return Err(FlightError::invalid(
+            "/adjustment/max_iterations",
+            "must lie in 1..=1000",
+        ));
     }
     Ok(AdjustmentOptions {
         self_calibration,
@@ -335,7 +431,9 @@ fn resolve_options(
         lever_arm: a.lever_arm.unwrap_or_default(),
         snooping: a.snooping.unwrap_or(base.snooping),
         significance_level,
-        eliminate_insignificant: a.eliminate_insignificant.unwrap_or(base.eliminate_insignificant),
+        eliminate_insignificant: a
+            .eliminate_insignificant
+            .unwrap_or(base.eliminate_insignificant),
         variance_components: a.variance_components.unwrap_or(base.variance_components),
         max_iterations,
     })

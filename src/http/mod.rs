@@ -8,11 +8,13 @@
 
 pub mod auth;
 pub mod body;
+pub mod dashboard;
 pub mod error;
 pub mod flights;
 pub mod installations;
 pub mod jobs;
 pub mod ops;
+pub mod stability;
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -106,6 +108,8 @@ pub fn app(state: AppState) -> Router {
         .merge(jobs::router())
         .merge(installations::router())
         .merge(ops::router())
+        .merge(stability::router())
+        .merge(dashboard::router())
         .fallback(|| async { ApiError::NotFound("no such resource".into()) })
         .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed });
     let overload = ServiceBuilder::new()

@@ -14,6 +14,7 @@ pub(crate) mod flights;
 mod installations;
 mod jobs;
 pub(crate) mod results;
+pub mod stability;
 
 use std::str::FromStr;
 use std::time::Duration;

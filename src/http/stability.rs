@@ -1,0 +1,637 @@
+//! Stability (api-v1 "Stability", issue 4): imports of external calibrations, reviews, events,
+//! the long-term report (JSON or CSV), dashboard series and the recommended calibration.
+//!
+//! The days of an installation are the latest result of each of its flights
+//! ([`DayRecord::from_adjustment`]) followed by its imports, in ingestion order. The DG forecast
+//! (seed paper table 5) is computed here, because it needs the stored documents: a first
+//! [`analyse`] over all days gives the recommended long-term boresight; each flight is parsed
+//! again and its ground points intersected from the GNSS/INS EO corrected by that boresight
+//! ([`direct_georeferencing`], all ground points as the paper did); the RMS goes into the
+//! day's `dg_forecast_rms_m` and the report is analysed again with the caller's options (the
+//! forecast feeds no flag or statistic, so both passes agree on everything else). Imports bring
+//! their own forecast where they state one. Every unfiltered analysis also keeps the
+//! recommendation as issued when it changed (`recommendations` table).
+
+use std::collections::HashMap;
+
+use axum::extract::rejection::QueryRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post, put};
+use axum::{Json, Router};
+use chrono::{NaiveDate, Utc};
+use serde::{Deserialize, Serialize};
+
+use super::AppState;
+use super::auth::{Admin, Authorized, Ingest, Principal, Read};
+use super::body::{JsonBody, decode};
+use super::error::ApiError;
+use super::installations::valid_name;
+use crate::adjust::result::AdjustmentResult;
+use crate::adjust::{Calibration, PointSelection, direct_georeferencing};
+use crate::flight::{AngleUnit, FlightDefaults, parse_flight};
+use crate::stability::{
+    DayRecord, Event, EventKind, RecommendationEntry, Review, StabilityOptions, StabilityReport,
+    analyse, recommendation_history, recommended_on, render_csv, series,
+};
+use crate::store::stability::{IssuedRecommendation, StoredEvent};
+use crate::telemetry::spawn_blocking_in_span;
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route(
+            "/v1/installations/{installation}/calibrations",
+            post(import_calibrations),
+        )
+        .route(
+            "/v1/installations/{installation}/days/{day}/review",
+            put(put_review),
+        )
+        .route(
+            "/v1/installations/{installation}/events",
+            get(list_events).post(post_event),
+        )
+        .route("/v1/installations/{installation}/stability", get(stability))
+        .route("/v1/installations/{installation}/series", get(get_series))
+        .route(
+            "/v1/installations/{installation}/recommendation",
+            get(recommendation),
+        )
+}
+
+// ---------------------------------------------------------------------------------------------
+// Loading and analysing
+
+/// Everything the analysis of one installation needs, read from the store.
+struct Inputs {
+    installation: String,
+    records: Vec<DayRecord>,
+    /// The stored document of each dgcal record (same index), for the DG forecast.
+    documents: Vec<Option<Vec<u8>>>,
+    reviews: Vec<Review>,
+    events: Vec<Event>,
+    unit: AngleUnit,
+    defaults: FlightDefaults,
+}
+
+fn angle_unit(name: &str) -> AngleUnit {
+    match name {
+        "deg" => AngleUnit::Deg,
+        "rad" => AngleUnit::Rad,
+        _ => AngleUnit::Gon,
+    }
+}
+
+/// 404 unless the installation exists.
+async fn require_installation(state: &AppState, installation: &str) -> Result<(), ApiError> {
+    if state.store.installation_exists(installation).await? {
+        Ok(())
+    } else {
+        Err(ApiError::NotFound(format!(
+            "no installation {installation:?}"
+        )))
+    }
+}
+
+async fn load(state: &AppState, installation: &str) -> Result<Inputs, ApiError> {
+    let Some(stored) = state.store.get_installation(installation).await? else {
+        return Err(ApiError::NotFound(format!(
+            "no installation {installation:?}"
+        )));
+    };
+    let defaults = stored.settings.flight_defaults(&state.defaults);
+    let correlation_limit = StabilityOptions::default().correlation_limit;
+    let outcomes = state.store.flight_outcomes(installation).await?;
+    let imports = state.store.calibration_imports(installation).await?;
+    // The report speaks the unit of the installation's flights, else of its imports, else gon.
+    let unit = outcomes
+        .last()
+        .map(|o| angle_unit(&o.angle_unit))
+        .or_else(|| imports.last().map(|r| r.angle_unit))
+        .unwrap_or(AngleUnit::Gon);
+    let mut records = Vec::with_capacity(outcomes.len() + imports.len());
+    let mut documents = Vec::with_capacity(records.capacity());
+    for outcome in outcomes {
+        let result: AdjustmentResult = match serde_json::from_str(&outcome.result) {
+            Ok(r) => r,
+            Err(e) => {
+                tracing::warn!(flight = %outcome.flight_id, error = %e, "stored result does not decode; day skipped");
+                continue;
+            }
+        };
+        if let Some(record) = DayRecord::from_adjustment(&result, correlation_limit) {
+            records.push(record);
+            documents.push(Some(outcome.document));
+        }
+    }
+    documents.extend(imports.iter().map(|_| None));
+    records.extend(imports);
+    Ok(Inputs {
+        installation: installation.to_string(),
+        records,
+        documents,
+        reviews: state.store.reviews(installation).await?,
+        events: state
+            .store
+            .events(installation)
+            .await?
+            .into_iter()
+            .map(|e| e.event)
+            .collect(),
+        unit,
+        defaults,
+    })
+}
+
+impl Inputs {
+    fn options(
+        &self,
+        from: Option<NaiveDate>,
+        to: Option<NaiveDate>,
+        window: Option<u32>,
+    ) -> StabilityOptions {
+        let mut options = StabilityOptions {
+            installation: Some(self.installation.clone()),
+            angle_unit: self.unit,
+            from,
+            to,
+            ..Default::default()
+        };
+        if let Some(w) = window {
+            options.window_days = w;
+        }
+        options
+    }
+
+    /// The long-term analysis over all days (no date filter).
+    fn long_term(&self) -> StabilityReport {
+        analyse(
+            &self.records,
+            &self.reviews,
+            &self.events,
+            &self.options(None, None, None),
+        )
+    }
+
+    /// Fills `dg_forecast_rms_m` of every dgcal day from its document and `boresight_rad`.
+    fn forecast(&mut self, boresight_rad: [f64; 3]) {
+        let calibration = Calibration {
+            boresight_rad,
+            position_offset_m: None,
+            self_calibration: None,
+        };
+        for (record, document) in self.records.iter_mut().zip(&self.documents) {
+            let Some(document) = document else { continue };
+            match parse_flight(document, &self.defaults) {
+                Ok(flight) => {
+                    record.dg_forecast_rms_m = direct_georeferencing(
+                        &flight,
+                        &calibration,
+                        PointSelection::AllGroundPoints,
+                    )
+                    .rms_m;
+                }
+                Err(e) => {
+                    tracing::warn!(day = %record.day, error = %e, "stored flight no longer parses; no DG forecast");
+                }
+            }
+        }
+    }
+}
+
+/// The recommended boresight of a report in radians.
+fn recommended_rad(report: &StabilityReport, unit: AngleUnit) -> Option<[f64; 3]> {
+    let b = report.recommended.boresight.as_ref()?;
+    Some(b.as_array().map(|a| a.value * unit.to_rad()))
+}
+
+/// The full report: long-term pass, DG forecast, the caller's pass. Also returns the long-term
+/// report, whose recommendation is the one to keep as issued.
+fn full_report(
+    mut inputs: Inputs,
+    options: &StabilityOptions,
+) -> (StabilityReport, StabilityReport) {
+    let long_term = inputs.long_term();
+    if let Some(boresight) = recommended_rad(&long_term, inputs.unit) {
+        inputs.forecast(boresight);
+    }
+    let report = analyse(&inputs.records, &inputs.reviews, &inputs.events, options);
+    (report, long_term)
+}
+
+async fn blocking<R: Send + 'static>(
+    work: impl FnOnce() -> R + Send + 'static,
+) -> Result<R, ApiError> {
+    spawn_blocking_in_span(work)
+        .await
+        .map_err(|e| ApiError::Internal(format!("stability task: {e}")))
+}
+
+/// After a write: keep the recommendation as issued if it changed.
+async fn refresh_recommendation(state: &AppState, installation: &str) -> Result<(), ApiError> {
+    let inputs = load(state, installation).await?;
+    let unit = inputs.unit;
+    let report = blocking(move || inputs.long_term()).await?;
+    state
+        .store
+        .record_recommendation(installation, &report.recommended, unit)
+        .await?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Query parameters
+
+fn query_day(query: &HashMap<String, String>, name: &str) -> Result<Option<NaiveDate>, ApiError> {
+    query
+        .get(name)
+        .map(|v| {
+            NaiveDate::parse_from_str(v, "%Y-%m-%d").map_err(|_| {
+                ApiError::Unparseable(format!(
+                    "query {name}: {v:?} is not an ISO 8601 day (YYYY-MM-DD)"
+                ))
+            })
+        })
+        .transpose()
+}
+
+fn check_query(query: &HashMap<String, String>, allowed: &[&str]) -> Result<(), ApiError> {
+    match query.keys().find(|k| !allowed.contains(&k.as_str())) {
+        Some(k) => Err(ApiError::Unparseable(format!(
+            "unknown query parameter {k:?}; allowed: {}",
+            allowed.join(", ")
+        ))),
+        None => Ok(()),
+    }
+}
+
+fn range(
+    query: &HashMap<String, String>,
+) -> Result<(Option<NaiveDate>, Option<NaiveDate>), ApiError> {
+    let (from, to) = (query_day(query, "from")?, query_day(query, "to")?);
+    if let (Some(f), Some(t)) = (from, to)
+        && f > t
+    {
+        return Err(ApiError::Unparseable(format!(
+            "query: from {f} is after to {t}"
+        )));
+    }
+    Ok((from, to))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Imports
+
+/// `POST …/calibrations`: per-day calibrations computed elsewhere.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ImportBody {
+    angle_unit: AngleUnit,
+    source: String,
+    days: Vec<ImportDay>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ImportDay {
+    day: String,
+    flight_id: Option<String>,
+    boresight: [f64; 3],
+    boresight_sigma: Option<[f64; 3]>,
+    eo_std_position_m: Option<[f64; 3]>,
+    eo_std_attitude: Option<[f64; 3]>,
+    /// Check-point RMS of DG with the day's own calibration.
+    check_rms_m: Option<[f64; 3]>,
+    /// Check-point RMS of DG with the long-term calibration (the paper's table 5).
+    dg_forecast_rms_m: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Serialize)]
+struct Imported {
+    installation: String,
+    source: String,
+    imported: usize,
+}
+
+fn check_triple(
+    values: Option<&[f64; 3]>,
+    pointer: String,
+    positive: bool,
+) -> Result<(), ApiError> {
+    let Some(values) = values else { return Ok(()) };
+    if let Some(i) = values
+        .iter()
+        .position(|v| !v.is_finite() || (positive && *v < 0.0))
+    {
+        let rule = if positive {
+            "a finite number ≥ 0"
+        } else {
+            "a finite number"
+        };
+        return Err(ApiError::invalid(
+            format!("{pointer}/{i}"),
+            format!("must be {rule}"),
+        ));
+    }
+    Ok(())
+}
+
+fn import_records(installation: &str, body: ImportBody) -> Result<Vec<DayRecord>, ApiError> {
+    let source = body.source.trim();
+    if source.is_empty() || source == "dgcal" {
+        return Err(ApiError::invalid(
+            "/source",
+            "source must name the software or archive (not empty, not \"dgcal\")",
+        ));
+    }
+    if body.days.is_empty() {
+        return Err(ApiError::invalid("/days", "at least one day is required"));
+    }
+    let k = body.angle_unit.to_rad();
+    let mut seen = std::collections::HashSet::new();
+    let mut records = Vec::with_capacity(body.days.len());
+    for (i, d) in body.days.into_iter().enumerate() {
+        let at = |field: &str| format!("/days/{i}/{field}");
+        let day = NaiveDate::parse_from_str(&d.day, "%Y-%m-%d")
+            .map_err(|_| ApiError::invalid(at("day"), "not an ISO 8601 day (YYYY-MM-DD)"))?;
+        if let Some(id) = &d.flight_id
+            && !valid_name(id)
+        {
+            return Err(ApiError::invalid(
+                at("flight_id"),
+                "1–128 characters of A–Z, a–z, 0–9, '-', '_', '.', '+'",
+            ));
+        }
+        if !seen.insert((day, d.flight_id.clone())) {
+            return Err(ApiError::invalid(
+                at("day"),
+                "this day and flight_id occur twice in the import",
+            ));
+        }
+        check_triple(Some(&d.boresight), at("boresight"), false)?;
+        check_triple(d.boresight_sigma.as_ref(), at("boresight_sigma"), true)?;
+        if let Some(s) = d.boresight_sigma
+            && let Some(j) = s.iter().position(|v| *v <= 0.0)
+        {
+            return Err(ApiError::invalid(
+                format!("{}/{j}", at("boresight_sigma")),
+                "a sigma must be > 0",
+            ));
+        }
+        check_triple(d.eo_std_position_m.as_ref(), at("eo_std_position_m"), true)?;
+        check_triple(d.eo_std_attitude.as_ref(), at("eo_std_attitude"), true)?;
+        check_triple(d.check_rms_m.as_ref(), at("check_rms_m"), true)?;
+        check_triple(d.dg_forecast_rms_m.as_ref(), at("dg_forecast_rms_m"), true)?;
+        records.push(DayRecord {
+            installation: installation.to_string(),
+            day,
+            flight_id: d.flight_id,
+            source: source.to_string(),
+            angle_unit: body.angle_unit,
+            boresight_rad: d.boresight.map(|v| v * k),
+            boresight_sigma_rad: d.boresight_sigma.map(|v| v.map(|x| x * k)),
+            eo_std_position_m: d.eo_std_position_m,
+            eo_std_attitude_rad: d.eo_std_attitude.map(|v| v.map(|x| x * k)),
+            check_rms_dg_m: d.check_rms_m,
+            dg_forecast_rms_m: d.dg_forecast_rms_m,
+            ..Default::default()
+        });
+    }
+    Ok(records)
+}
+
+async fn import_calibrations(
+    State(state): State<AppState>,
+    Path(installation): Path<String>,
+    _auth: Authorized<Ingest>,
+    JsonBody(body): JsonBody,
+) -> Result<Json<Imported>, ApiError> {
+    if !valid_name(&installation) {
+        return Err(ApiError::NotFound(format!(
+            "{installation:?} is not an installation name"
+        )));
+    }
+    let body: ImportBody = decode(&body)?;
+    let source = body.source.trim().to_string();
+    let records = import_records(&installation, body)?;
+    state.store.import_calibrations(&records).await?;
+    tracing::info!(installation = %installation, source = %source, days = records.len(), "calibrations imported");
+    refresh_recommendation(&state, &installation).await?;
+    Ok(Json(Imported {
+        installation,
+        source,
+        imported: records.len(),
+    }))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reviews and events
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ReviewBody {
+    excluded: bool,
+    reason: String,
+}
+
+fn reviewer(principal: &Principal) -> String {
+    match principal {
+        Principal::Token(name) => name.clone(),
+        Principal::Open | Principal::Anonymous => "anonymous".to_string(),
+    }
+}
+
+async fn put_review(
+    State(state): State<AppState>,
+    Path((installation, day)): Path<(String, String)>,
+    auth: Authorized<Admin>,
+    JsonBody(body): JsonBody,
+) -> Result<Json<Review>, ApiError> {
+    let day = NaiveDate::parse_from_str(&day, "%Y-%m-%d").map_err(|_| {
+        ApiError::Unparseable(format!("{day:?} is not an ISO 8601 day (YYYY-MM-DD)"))
+    })?;
+    let body: ReviewBody = decode(&body)?;
+    let reason = body.reason.trim();
+    if reason.is_empty() {
+        return Err(ApiError::invalid(
+            "/reason",
+            "a review needs a reason a colleague can follow",
+        ));
+    }
+    require_installation(&state, &installation).await?;
+    if !state.store.has_day(&installation, day).await? {
+        return Err(ApiError::NotFound(format!(
+            "{installation:?} has no flight or calibration on {day}"
+        )));
+    }
+    let who = reviewer(&auth.0);
+    let review = state
+        .store
+        .add_review(&installation, day, body.excluded, reason, &who)
+        .await?;
+    tracing::info!(installation = %installation, %day, excluded = body.excluded, reviewer = %who, "day reviewed");
+    refresh_recommendation(&state, &installation).await?;
+    Ok(Json(review))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EventBody {
+    day: String,
+    kind: EventKind,
+    note: String,
+    #[serde(default)]
+    segments: bool,
+}
+
+async fn post_event(
+    State(state): State<AppState>,
+    Path(installation): Path<String>,
+    _auth: Authorized<Admin>,
+    JsonBody(body): JsonBody,
+) -> Result<(StatusCode, Json<StoredEvent>), ApiError> {
+    let body: EventBody = decode(&body)?;
+    let day = NaiveDate::parse_from_str(&body.day, "%Y-%m-%d")
+        .map_err(|_| ApiError::invalid("/day", "not an ISO 8601 day (YYYY-MM-DD)"))?;
+    let note = body.note.trim();
+    if note.is_empty() {
+        return Err(ApiError::invalid("/note", "say what happened"));
+    }
+    require_installation(&state, &installation).await?;
+    let event = Event {
+        day,
+        kind: body.kind,
+        note: note.to_string(),
+        segments: body.segments,
+    };
+    let stored = state.store.add_event(&installation, &event).await?;
+    tracing::info!(installation = %installation, %day, kind = ?event.kind, segments = event.segments, "event recorded");
+    refresh_recommendation(&state, &installation).await?;
+    Ok((StatusCode::CREATED, Json(stored)))
+}
+
+async fn list_events(
+    State(state): State<AppState>,
+    Path(installation): Path<String>,
+    _auth: Authorized<Read>,
+) -> Result<Json<Vec<StoredEvent>>, ApiError> {
+    require_installation(&state, &installation).await?;
+    Ok(Json(state.store.events(&installation).await?))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reports
+
+fn wants_csv(headers: &HeaderMap) -> bool {
+    headers
+        .get(header::ACCEPT)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.contains("text/csv"))
+}
+
+async fn report_for(
+    state: &AppState,
+    installation: &str,
+    query: &HashMap<String, String>,
+) -> Result<StabilityReport, ApiError> {
+    let (from, to) = range(query)?;
+    let window = query
+        .get("window_days")
+        .map(|v| {
+            v.parse::<u32>()
+                .ok()
+                .filter(|w| (1..=3660).contains(w))
+                .ok_or_else(|| {
+                    ApiError::Unparseable(format!(
+                        "query window_days: {v:?} is not a whole number of days in 1..=3660"
+                    ))
+                })
+        })
+        .transpose()?;
+    let inputs = load(state, installation).await?;
+    let unit = inputs.unit;
+    let options = inputs.options(from, to, window);
+    let (report, long_term) = blocking(move || full_report(inputs, &options)).await?;
+    state
+        .store
+        .record_recommendation(installation, &long_term.recommended, unit)
+        .await?;
+    Ok(report)
+}
+
+async fn stability(
+    State(state): State<AppState>,
+    Path(installation): Path<String>,
+    _auth: Authorized<Read>,
+    headers: HeaderMap,
+    query: Result<Query<HashMap<String, String>>, QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(query) = query.map_err(|e| ApiError::Unparseable(e.body_text()))?;
+    check_query(&query, &["from", "to", "window_days"])?;
+    let report = report_for(&state, &installation, &query).await?;
+    if wants_csv(&headers) {
+        let csv = render_csv(&report);
+        return Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response());
+    }
+    Ok(Json(report).into_response())
+}
+
+async fn get_series(
+    State(state): State<AppState>,
+    Path(installation): Path<String>,
+    _auth: Authorized<Read>,
+    query: Result<Query<HashMap<String, String>>, QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(query) = query.map_err(|e| ApiError::Unparseable(e.body_text()))?;
+    check_query(&query, &["parameter", "from", "to", "window_days"])?;
+    let parameter = query.get("parameter").map(String::as_str).unwrap_or("");
+    // Refuse an unknown name before any work.
+    let empty = analyse(&[], &[], &[], &StabilityOptions::default());
+    series(&empty, parameter).map_err(|e| ApiError::Unparseable(e.to_string()))?;
+    let report = report_for(&state, &installation, &query).await?;
+    let rows = series(&report, parameter).map_err(|e| ApiError::Unparseable(e.to_string()))?;
+    Ok(Json(rows).into_response())
+}
+
+#[derive(Debug, Serialize)]
+struct RecommendationAnswer {
+    installation: String,
+    on: NaiveDate,
+    angle_unit: String,
+    /// The recommendation in force on `on`, judged with today's flags and reviews.
+    recommended: Option<RecommendationEntry>,
+    /// What the service had actually issued by the end of `on` (UTC), if it had.
+    issued: Option<IssuedRecommendation>,
+}
+
+async fn recommendation(
+    State(state): State<AppState>,
+    Path(installation): Path<String>,
+    _auth: Authorized<Read>,
+    query: Result<Query<HashMap<String, String>>, QueryRejection>,
+) -> Result<Json<RecommendationAnswer>, ApiError> {
+    let Query(query) = query.map_err(|e| ApiError::Unparseable(e.body_text()))?;
+    check_query(&query, &["on"])?;
+    let on = query_day(&query, "on")?.unwrap_or_else(|| Utc::now().date_naive());
+    let inputs = load(&state, &installation).await?;
+    let unit = inputs.unit;
+    let (history, long_term) = blocking(move || {
+        let options = inputs.options(None, None, None);
+        let history =
+            recommendation_history(&inputs.records, &inputs.reviews, &inputs.events, &options);
+        (history, inputs.long_term())
+    })
+    .await?;
+    state
+        .store
+        .record_recommendation(&installation, &long_term.recommended, unit)
+        .await?;
+    Ok(Json(RecommendationAnswer {
+        recommended: recommended_on(&history, on).cloned(),
+        issued: state.store.issued_recommendation(&installation, on).await?,
+        installation,
+        on,
+        angle_unit: unit.name().to_string(),
+    }))
+}
