@@ -589,8 +589,21 @@ async fn get_series(
     // Refuse an unknown name before any work.
     let empty = analyse(&[], &[], &[], &StabilityOptions::default());
     series(&empty, parameter).map_err(|e| ApiError::Unparseable(e.to_string()))?;
-    let report = report_for(&state, &installation, &query).await?;
-    let rows = series(&report, parameter).map_err(|e| ApiError::Unparseable(e.to_string()))?;
+    // Flags and rolling statistics are judged over all days, so that zooming a dashboard
+    // does not change them; `from`/`to` only select the rows.
+    let (from, to) = range(&query)?;
+    let mut all = query.clone();
+    all.remove("from");
+    all.remove("to");
+    let report = report_for(&state, &installation, &all).await?;
+    let rows = series(&report, parameter)
+        .map_err(|e| ApiError::Unparseable(e.to_string()))?
+        .into_iter()
+        .filter(|row| {
+            let day = row.day.get(..10).and_then(|d| d.parse::<NaiveDate>().ok());
+            day.is_some_and(|d| from.is_none_or(|f| d >= f) && to.is_none_or(|t| d <= t))
+        })
+        .collect::<Vec<_>>();
     Ok(Json(rows).into_response())
 }
 
