@@ -11,8 +11,17 @@ use service_support::{TestServer, assert_problem};
 /// The paper's tables 2–5 (values from /work/shared/seed/paper-tables.json): day, flights,
 /// table 2 EO position STD (m), table 3 EO attitude STD (gon), table 4 boresight (gon),
 /// table 5 DG RMS (m).
+type PaperDay = (
+    &'static str,
+    &'static str,
+    [f64; 3],
+    [f64; 3],
+    [f64; 3],
+    [f64; 3],
+);
+
 #[rustfmt::skip]
-const PAPER: [(&str, &str, [f64; 3], [f64; 3], [f64; 3], [f64; 3]); 8] = [
+const PAPER: [PaperDay; 8] = [
     ("2001-01-29", "1+2",   [0.183, 0.233, 0.148], [0.0079, 0.0053, 0.0086], [0.4851, 0.0702, -0.1349], [0.174, 0.091, 0.536]),
     ("2001-01-31", "5+6",   [0.151, 0.357, 0.077], [0.0066, 0.0079, 0.0053], [0.4805, 0.0656, -0.1278], [0.211, 0.066, 0.575]),
     ("2001-02-05", "8+9",   [0.274, 0.252, 0.103], [0.0021, 0.0066, 0.0109], [0.4882, 0.0607, -0.1124], [0.194, 0.112, 0.385]),
