@@ -33,7 +33,7 @@ pub struct IssuedRecommendation {
     pub recommended: serde_json::Value,
 }
 
-/// A stored review, as listed.
+/// A stored maintenance event, as listed.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StoredEvent {
     pub id: i64,
