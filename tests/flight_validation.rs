@@ -9,7 +9,9 @@ fn valid() -> Value {
     for p in 0..4 {
         points.push(json!({"id": format!("G{p}"), "xyz": [100.0 * p as f64, 50.0 * (p % 2) as f64, 10.0], "sigma_m": [0.01, 0.01, 0.02], "role": "control"}));
         for e in ["1001", "1002"] {
-            obs.push(json!({"exposure": e, "point": format!("G{p}"), "xy_mm": [1.0 + p as f64, -2.0]}));
+            obs.push(
+                json!({"exposure": e, "point": format!("G{p}"), "xy_mm": [1.0 + p as f64, -2.0]}),
+            );
         }
     }
     json!({
@@ -31,7 +33,8 @@ fn valid() -> Value {
 }
 
 fn refuse(doc: &Value) -> FlightError {
-    parse_flight(&serde_json::to_vec(doc).unwrap(), &Default::default()).expect_err("must be refused")
+    parse_flight(&serde_json::to_vec(doc).unwrap(), &Default::default())
+        .expect_err("must be refused")
 }
 
 #[track_caller]
@@ -46,7 +49,9 @@ fn the_valid_document_parses_with_defaults() {
     assert_eq!(f.exposures.len(), 2);
     // Default a priori sigmas: 0.1 m and 0.005 gon.
     assert_eq!(f.exposures[0].sigma_position_m, [0.1; 3]);
-    assert!((f.exposures[0].sigma_attitude_rad[0] - 0.005 * std::f64::consts::PI / 200.0).abs() < 1e-15);
+    assert!(
+        (f.exposures[0].sigma_attitude_rad[0] - 0.005 * std::f64::consts::PI / 200.0).abs() < 1e-15
+    );
     assert_eq!(f.camera.ebner_b_mm, 92.0);
 }
 
@@ -74,17 +79,52 @@ fn wrong_types_and_missing_fields_name_their_place() {
 fn semantic_rules() {
     type Edit = Box<dyn Fn(&mut Value)>;
     let cases: Vec<(Edit, &str)> = vec![
-        (Box::new(|d| d["format"] = json!("dgcal.flight/2")), "/format"),
+        (
+            Box::new(|d| d["format"] = json!("dgcal.flight/2")),
+            "/format",
+        ),
         (Box::new(|d| d["day"] = json!("2001-02-30")), "/day"),
-        (Box::new(|d| d["camera"]["focal_length_mm"] = json!(-1.0)), "/camera/focal_length_mm"),
-        (Box::new(|d| d["observations"][5]["exposure"] = json!("9999")), "/observations/5/exposure"),
-        (Box::new(|d| d["exposures"][0]["sigma_position_m"] = json!([0.1, -0.1, 0.1])), "/exposures/0/sigma_position_m"),
-        (Box::new(|d| d["ground_points"][2]["sigma_m"] = json!([0.0, 0.01, 0.01])), "/ground_points/2/sigma_m"),
-        (Box::new(|d| d["exposures"][1]["id"] = json!("1001")), "/exposures/1/id"),
-        (Box::new(|d| { d.as_object_mut().unwrap().remove("sigma_image_mm"); }), "/sigma_image_mm"),
-        (Box::new(|d| d["adjustment"]["self_calibration"] = json!(["ebner13"])), "/adjustment/self_calibration/0"),
-        (Box::new(|d| d["adjustment"]["self_calibration"] = json!([{"set": "brown", "parameters": ["dc", "k9"]}])), "/adjustment/self_calibration/0/parameters/1"),
-        (Box::new(|d| d["observations"][2]["point"] = json!("G0")), "/observations/2/point"),
+        (
+            Box::new(|d| d["camera"]["focal_length_mm"] = json!(-1.0)),
+            "/camera/focal_length_mm",
+        ),
+        (
+            Box::new(|d| d["observations"][5]["exposure"] = json!("9999")),
+            "/observations/5/exposure",
+        ),
+        (
+            Box::new(|d| d["exposures"][0]["sigma_position_m"] = json!([0.1, -0.1, 0.1])),
+            "/exposures/0/sigma_position_m",
+        ),
+        (
+            Box::new(|d| d["ground_points"][2]["sigma_m"] = json!([0.0, 0.01, 0.01])),
+            "/ground_points/2/sigma_m",
+        ),
+        (
+            Box::new(|d| d["exposures"][1]["id"] = json!("1001")),
+            "/exposures/1/id",
+        ),
+        (
+            Box::new(|d| {
+                d.as_object_mut().unwrap().remove("sigma_image_mm");
+            }),
+            "/sigma_image_mm",
+        ),
+        (
+            Box::new(|d| d["adjustment"]["self_calibration"] = json!(["ebner13"])),
+            "/adjustment/self_calibration/0",
+        ),
+        (
+            Box::new(|d| {
+                d["adjustment"]["self_calibration"] =
+                    json!([{"set": "brown", "parameters": ["dc", "k9"]}])
+            }),
+            "/adjustment/self_calibration/0/parameters/1",
+        ),
+        (
+            Box::new(|d| d["observations"][2]["point"] = json!("G0")),
+            "/observations/2/point",
+        ),
     ];
     for (edit, pointer) in cases {
         let mut d = valid();
@@ -95,7 +135,9 @@ fn semantic_rules() {
 
 #[test]
 fn non_finite_and_unparseable_numbers_are_refused() {
-    let text = serde_json::to_string(&valid()).unwrap().replacen("1700.0", "1e999", 1);
+    let text = serde_json::to_string(&valid())
+        .unwrap()
+        .replacen("1700.0", "1e999", 1);
     let e = parse_flight(text.as_bytes(), &Default::default()).unwrap_err();
     assert!(matches!(e, FlightError::Malformed { .. }), "{e}");
     let e = parse_flight(b"{not json", &Default::default()).unwrap_err();
@@ -113,7 +155,10 @@ fn refusals_of_the_engine_name_what_cannot_be_determined() {
     assert!(e.to_string().contains("brown."), "{e}");
     // A tie point in one image only.
     let mut d = valid();
-    d["observations"].as_array_mut().unwrap().push(json!({"exposure": "1001", "point": "T1", "xy_mm": [3.0, 4.0]}));
+    d["observations"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({"exposure": "1001", "point": "T1", "xy_mm": [3.0, 4.0]}));
     let f = parse_flight(&serde_json::to_vec(&d).unwrap(), &Default::default()).unwrap();
     let e = dgcal::adjust::adjust(&f).unwrap_err();
     assert_eq!(e.pointer(), Some("/observations/8"), "{e}");

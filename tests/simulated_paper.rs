@@ -270,18 +270,33 @@ fn documents_round_trip_through_json() {
 fn variance_components_tell_what_the_gnss_really_delivered() {
     // GNSS noise drawn at twice the a priori sigma: its variance factor must say so, the image
     // group's must stay near 1.
-    let options = PaperOptions { noise_scale: dgcal::simulate::NoiseScale { gnss: 2.0, ..Default::default() }, ..fixed_noise() };
+    let options = PaperOptions {
+        noise_scale: dgcal::simulate::NoiseScale {
+            gnss: 2.0,
+            ..Default::default()
+        },
+        ..fixed_noise()
+    };
     let mut factors = Vec::new();
     for seed in 0..6 {
         let sim = day(&options, 5, 300 + seed);
         let mut doc = sim.document.clone();
         doc.adjustment.as_mut().unwrap().variance_components = Some(true);
         let r = run(&doc);
-        let f = |g: &str| r.variance_components.iter().find(|v| v.group == g).unwrap().factor;
+        let f = |g: &str| {
+            r.variance_components
+                .iter()
+                .find(|v| v.group == g)
+                .unwrap()
+                .factor
+        };
         factors.push((f("gnss_position"), f("image")));
     }
     let gnss = factors.iter().map(|f| f.0).sum::<f64>() / factors.len() as f64;
     let image = factors.iter().map(|f| f.1).sum::<f64>() / factors.len() as f64;
-    assert!((1.6..2.4).contains(&gnss), "GNSS factor {gnss} ({factors:?})");
+    assert!(
+        (1.6..2.4).contains(&gnss),
+        "GNSS factor {gnss} ({factors:?})"
+    );
     assert!((0.85..1.15).contains(&image), "image factor {image}");
 }

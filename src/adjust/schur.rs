@@ -97,7 +97,11 @@ pub fn covisibility_pattern(problem: &Problem) -> Arc<Pattern> {
     }
     let obs = &problem.flight.observations;
     for list in &problem.point_observations {
-        let exps: Vec<usize> = list.iter().filter(|i| !problem.removed[**i]).map(|i| obs[*i].exposure).collect();
+        let exps: Vec<usize> = list
+            .iter()
+            .filter(|i| !problem.removed[**i])
+            .map(|i| obs[*i].exposure)
+            .collect();
         for (a, &e1) in exps.iter().enumerate() {
             for &e2 in &exps[..a] {
                 let key = if e1 >= e2 { (e1, e2) } else { (e2, e1) };
@@ -162,8 +166,12 @@ pub fn assemble(
     // Every image row has the same image globals (boresight, self-calibration) in the same
     // order: accumulate their normal block by slot and map it to columns once at the end.
     let frames = frames(problem, state);
-    let mut img_globals: Vec<usize> = problem.boresight.map(|b| vec![b, b + 1, b + 2]).unwrap_or_default();
-    img_globals.extend((0..problem.self_calibration.len()).map(|t| problem.self_calibration_start + t));
+    let mut img_globals: Vec<usize> = problem
+        .boresight
+        .map(|b| vec![b, b + 1, b + 2])
+        .unwrap_or_default();
+    img_globals
+        .extend((0..problem.self_calibration.len()).map(|t| problem.self_calibration_start + t));
     let img_cols: Vec<Option<usize>> = img_globals.iter().map(|g| cols[*g]).collect();
     let k = img_globals.len();
     let mut gg = vec![0.0; k * k];
@@ -206,8 +214,16 @@ pub fn assemble(
                 wg_acc[s] += jg.transpose() * jp;
             }
         }
-        let w_glob = (0..k).filter_map(|s| img_cols[s].map(|c| (c, wg_acc[s]))).collect();
-        blocks[j] = Some(PointBlock { v: v[j], v_inv: Matrix3::zeros(), bp: bp[j], w_exposures, w_globals: w_glob });
+        let w_glob = (0..k)
+            .filter_map(|s| img_cols[s].map(|c| (c, wg_acc[s])))
+            .collect();
+        blocks[j] = Some(PointBlock {
+            v: v[j],
+            v_inv: Matrix3::zeros(),
+            bp: bp[j],
+            w_exposures,
+            w_globals: w_glob,
+        });
     }
     for s in 0..k {
         for t in 0..=s {
@@ -239,12 +255,20 @@ pub fn assemble(
         for a in 0..3 {
             vd[(a, a)] *= 1.0 + lambda;
         }
-        let Some(v_inv) = vd.try_inverse() else { continue };
+        let Some(v_inv) = vd.try_inverse() else {
+            continue;
+        };
         block.v_inv = v_inv;
-        let y_exp: Vec<(usize, nalgebra::Matrix6x3<f64>)> =
-            block.w_exposures.iter().map(|(e, w)| (*e, w * v_inv)).collect();
-        let y_glob: Vec<(usize, nalgebra::RowVector3<f64>)> =
-            block.w_globals.iter().map(|(c, w)| (*c, w * v_inv)).collect();
+        let y_exp: Vec<(usize, nalgebra::Matrix6x3<f64>)> = block
+            .w_exposures
+            .iter()
+            .map(|(e, w)| (*e, w * v_inv))
+            .collect();
+        let y_glob: Vec<(usize, nalgebra::RowVector3<f64>)> = block
+            .w_globals
+            .iter()
+            .map(|(c, w)| (*c, w * v_inv))
+            .collect();
         let vb = v_inv * block.bp;
         for (a, (e1, y1)) in y_exp.iter().enumerate() {
             for (e2, w2) in &block.w_exposures[..=a] {
@@ -273,7 +297,11 @@ pub fn assemble(
 }
 
 /// δp_j = V_j⁻¹ (bp_j − W_jᵀ δc) for every point.
-pub fn back_substitute(blocks: &[Option<PointBlock>], delta_c: &DVector<f64>, n_exposures: usize) -> Vec<Vector3<f64>> {
+pub fn back_substitute(
+    blocks: &[Option<PointBlock>],
+    delta_c: &DVector<f64>,
+    n_exposures: usize,
+) -> Vec<Vector3<f64>> {
     let m6 = 6 * n_exposures;
     blocks
         .iter()
