@@ -265,9 +265,6 @@ fn every_jacobian_block_matches_finite_differences() {
             (residuals(&p, &unflatten(&s, &xp)) - residuals(&p, &unflatten(&s, &xm))) / (2.0 * h);
         for r in 0..fd.len() {
             let err = (fd[r] - j[(r, c)]).abs() / (1.0 + j[(r, c)].abs());
-            if err > worst.0 && std::env::var("FD_DEBUG").is_ok() {
-                eprintln!("r{r} c{c} fd {} an {}", fd[r], j[(r, c)]);
-            }
             if err > worst.0 {
                 worst = (err, r, c);
             }
