@@ -66,21 +66,23 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
         focal_length_mm: c,
         principal_point_mm: pp,
     };
+    // The kept rays of a point's observations from the exposures oriented so far.
+    let rays_of = |poses: &[Option<Pose>], list: &[usize]| -> Vec<Ray> {
+        list.iter()
+            .filter(|i| !problem.removed[**i])
+            .filter_map(|i| {
+                let o = &flight.observations[*i];
+                poses[o.exposure].as_ref().map(|p| ray(p, o.xy_mm))
+            })
+            .collect()
+    };
     for _round in 0..n_exp + 1 {
         // Intersect every unknown point seen by two oriented exposures.
         for (j, list) in problem.point_observations.iter().enumerate() {
             if known[j].is_some() {
                 continue;
             }
-            let rays: Vec<Ray> = list
-                .iter()
-                .filter(|i| !problem.removed[**i])
-                .filter_map(|i| {
-                    let o = &flight.observations[*i];
-                    poses[o.exposure].as_ref().map(|p| ray(p, o.xy_mm))
-                })
-                .collect();
-            known[j] = intersect(&rays);
+            known[j] = intersect(&rays_of(&poses, list));
         }
         let mut progress = false;
         for e in 0..n_exp {
@@ -130,15 +132,7 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
         if flight.points[j].is_control() {
             continue;
         }
-        let rays: Vec<Ray> = list
-            .iter()
-            .filter(|i| !problem.removed[**i])
-            .filter_map(|i| {
-                let o = &flight.observations[*i];
-                poses[o.exposure].as_ref().map(|p| ray(p, o.xy_mm))
-            })
-            .collect();
-        if let Some(x) = intersect(&rays) {
+        if let Some(x) = intersect(&rays_of(&poses, list)) {
             known[j] = Some(x);
         }
     }

@@ -21,5 +21,6 @@ pub use options::{
     SelfCalibrationChoice, SelfCalibrationSet,
 };
 pub use validate::{
-    FORMAT, FlightDefaults, merge_adjustment, parse_document, parse_flight, validate_document,
+    FORMAT, FlightDefaults, merge_adjustment, parse_document, parse_flight, path_to_pointer,
+    validate_document,
 };

@@ -42,7 +42,8 @@ pub fn parse_flight(bytes: &[u8], defaults: &FlightDefaults) -> Result<Flight, F
     validate_document(&parse_document(bytes)?, defaults)
 }
 
-fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
+/// RFC 6901 pointer of a serde path (`exposures[3].position` → `/exposures/3/position`).
+pub fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
     use serde_path_to_error::Segment;
     let mut out = String::new();
     for seg in path.iter() {

@@ -54,25 +54,12 @@ pub fn ensure_json(bytes: &[u8]) -> Result<(), ApiError> {
 pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     ensure_json(bytes)?;
     let de = &mut serde_json::Deserializer::from_slice(bytes);
-    serde_path_to_error::deserialize(de)
-        .map_err(|e| ApiError::invalid(pointer(e.path()), e.inner().to_string()))
-}
-
-/// RFC 6901 pointer of a serde path.
-fn pointer(path: &serde_path_to_error::Path) -> String {
-    use serde_path_to_error::Segment;
-    let mut out = String::new();
-    for segment in path.iter() {
-        match segment {
-            Segment::Seq { index } => out.push_str(&format!("/{index}")),
-            Segment::Map { key } => {
-                out.push('/');
-                out.push_str(&key.replace('~', "~0").replace('/', "~1"));
-            }
-            Segment::Enum { .. } | Segment::Unknown => {}
-        }
-    }
-    out
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        ApiError::invalid(
+            crate::flight::path_to_pointer(e.path()),
+            e.inner().to_string(),
+        )
+    })
 }
 
 #[cfg(test)]
