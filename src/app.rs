@@ -8,6 +8,7 @@ use tokio::net::TcpListener;
 use tokio_util::sync::CancellationToken;
 
 use crate::http::{AppState, app};
+use crate::monitoring::ForecastRefresher;
 use crate::queue::{PoolOptions, WorkerPool};
 use crate::settings::Settings;
 use crate::store::Store;
@@ -18,6 +19,7 @@ pub struct Application {
     listener: TcpListener,
     store: Store,
     pool: WorkerPool,
+    forecasts: ForecastRefresher,
     settings: Settings,
 }
 
@@ -33,6 +35,18 @@ impl Application {
         if requeued + failed > 0 {
             tracing::warn!(requeued, failed, "jobs left running by a previous process");
         }
+        let backfilled = store.backfill_day_records().await?;
+        if backfilled > 0 {
+            tracing::info!(
+                results = backfilled,
+                "stability records of earlier results filled in"
+            );
+        }
+        let forecasts = ForecastRefresher::new(store.clone(), settings.defaults.flight_defaults());
+        // Forecasts of a database written by an earlier version, or left half-done by a crash.
+        for installation in store.list_installations().await? {
+            forecasts.request(&installation.name);
+        }
         let listener = TcpListener::bind(settings.listen)
             .await
             .with_context(|| format!("binding {}", settings.listen))?;
@@ -45,11 +59,13 @@ impl Application {
                 drain_timeout: settings.drain_timeout(),
                 retry_base: std::time::Duration::from_secs(1),
             },
-        );
+        )
+        .with_refresher(forecasts.clone());
         Ok(Self {
             listener,
             store,
             pool,
+            forecasts,
             settings,
         })
     }
@@ -70,7 +86,13 @@ impl Application {
         if self.settings.auth.tokens.is_empty() {
             tracing::warn!(%addr, "no auth tokens configured: the API is open to anyone who can reach this address");
         }
-        let state = AppState::new(self.store.clone(), self.settings.clone(), self.pool.waker());
+        let state = AppState::new(
+            self.store.clone(),
+            self.settings.clone(),
+            self.pool.waker(),
+            self.forecasts.clone(),
+        );
+        let refresher = tokio::spawn(self.forecasts.clone().run(shutdown.clone()));
         let workers = if self.settings.start_workers {
             tokio::spawn(self.pool.run(shutdown.clone()))
         } else {
@@ -84,6 +106,7 @@ impl Application {
         // The server may also end on an error: stop the workers in either case.
         shutdown.cancel();
         workers.await.context("worker pool task")?;
+        refresher.await.context("forecast task")?;
         self.store.close().await;
         served.context("http server")?;
         tracing::info!("dgcal stopped");

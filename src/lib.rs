@@ -11,6 +11,8 @@ pub mod cli;
 pub mod flight;
 /// The HTTP API: router, one file per resource, the one ApiError.
 pub mod http;
+/// Monitoring between store and API: reads for reports, DG forecasts kept current.
+pub mod monitoring;
 /// The durable job queue and its worker pool.
 pub mod queue;
 /// Typed, layered configuration: config/default.toml → file → DGCAL_… environment.

@@ -424,10 +424,7 @@ async fn simulated_paper_days_through_the_queue_give_the_truth_back() {
         let done = server.wait_for_job(job).await;
         assert_eq!(done["state"], "succeeded", "{done}");
     }
-    let (status, report) = server
-        .get(&format!("/v1/installations/{installation}/stability"), None)
-        .await;
-    assert_eq!(status, 200, "{report}");
+    let report = server.settled_stability(&installation).await;
     assert_eq!(report["angle_unit"], "gon");
     let report_days = report["days"].as_array().unwrap();
     assert_eq!(report_days.len(), 8);
@@ -502,5 +499,13 @@ async fn simulated_paper_days_through_the_queue_give_the_truth_back() {
         );
     }
     assert_eq!(report["dg_forecast_summary"]["n"], 8);
+    // …and it is the recommended one (to the cache tolerance, 1e-7 rad ≈ 6.4e-6 gon).
+    for row in forecast {
+        for (i, angle) in ["omega", "phi", "kappa"].iter().enumerate() {
+            let applied = row["boresight"][i].as_f64().unwrap();
+            let value = recommended["boresight"][angle]["value"].as_f64().unwrap();
+            assert!((applied - value).abs() < 7e-6, "{row} vs {recommended}");
+        }
+    }
     server.stop().await;
 }

@@ -38,6 +38,7 @@ pub use auth::Authenticator;
 pub use error::ApiError;
 
 use crate::flight::FlightDefaults;
+use crate::monitoring::ForecastRefresher;
 use crate::settings::Settings;
 use crate::store::Store;
 
@@ -52,11 +53,19 @@ pub struct AppState {
     pub wake: Arc<Notify>,
     pub auth: Arc<Authenticator>,
     pub metrics: PrometheusHandle,
+    /// Keeps DG forecasts and issued recommendations current after writes.
+    pub forecasts: ForecastRefresher,
 }
 
 impl AppState {
-    pub fn new(store: Store, settings: Settings, wake: Arc<Notify>) -> Self {
+    pub fn new(
+        store: Store,
+        settings: Settings,
+        wake: Arc<Notify>,
+        forecasts: ForecastRefresher,
+    ) -> Self {
         Self {
+            forecasts,
             store,
             defaults: Arc::new(settings.defaults.flight_defaults()),
             auth: Arc::new(Authenticator::new(&settings.auth)),

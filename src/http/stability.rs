@@ -1,16 +1,11 @@
 //! Stability (api-v1 "Stability", issue 4): imports of external calibrations, reviews, events,
 //! the long-term report (JSON or CSV), dashboard series and the recommended calibration.
 //!
-//! The days of an installation are the latest result of each of its flights
-//! ([`DayRecord::from_adjustment`]) followed by its imports, in ingestion order. The DG forecast
-//! (seed paper table 5) is computed here, because it needs the stored documents: a first
-//! [`analyse`] over all days gives the recommended long-term boresight; each flight is parsed
-//! again and its ground points intersected from the GNSS/INS EO corrected by that boresight
-//! ([`direct_georeferencing`], all ground points as the paper did); the RMS goes into the
-//! day's `dg_forecast_rms_m` and the report is analysed again with the caller's options (the
-//! forecast feeds no flag or statistic, so both passes agree on everything else). Imports bring
-//! their own forecast where they state one. Every unfiltered analysis also keeps the
-//! recommendation as issued when it changed (`recommendations` table).
+//! The days are read and analysed by [`crate::monitoring`]: reads never write and never parse
+//! a document. Writes (imports, reviews, events) hold a change guard while they commit, keep
+//! the recommendation as issued, and leave the DG forecasts (seed paper table 5) to the
+//! background [`ForecastRefresher`](crate::monitoring::ForecastRefresher), which also runs after
+//! every new result; a report says `dg_forecast_summary.refreshing` until it is done.
 
 use std::collections::HashMap;
 
@@ -28,9 +23,8 @@ use super::auth::{Admin, Authorized, Ingest, Principal, Read};
 use super::body::{JsonBody, decode};
 use super::error::ApiError;
 use super::installations::valid_name;
-use crate::adjust::result::AdjustmentResult;
-use crate::adjust::{Calibration, PointSelection, direct_georeferencing};
-use crate::flight::{AngleUnit, FlightDefaults, parse_flight};
+use crate::flight::AngleUnit;
+use crate::monitoring::{self, Inputs};
 use crate::stability::{
     DayRecord, Event, EventKind, RecommendationEntry, Review, StabilityOptions, StabilityReport,
     analyse, recommendation_history, recommended_on, render_csv, series,
@@ -63,26 +57,6 @@ pub fn router() -> Router<AppState> {
 // ---------------------------------------------------------------------------------------------
 // Loading and analysing
 
-/// Everything the analysis of one installation needs, read from the store.
-struct Inputs {
-    installation: String,
-    records: Vec<DayRecord>,
-    /// The stored document of each dgcal record (same index), for the DG forecast.
-    documents: Vec<Option<Vec<u8>>>,
-    reviews: Vec<Review>,
-    events: Vec<Event>,
-    unit: AngleUnit,
-    defaults: FlightDefaults,
-}
-
-fn angle_unit(name: &str) -> AngleUnit {
-    match name {
-        "deg" => AngleUnit::Deg,
-        "rad" => AngleUnit::Rad,
-        _ => AngleUnit::Gon,
-    }
-}
-
 /// 404 unless the installation exists.
 async fn require_installation(state: &AppState, installation: &str) -> Result<(), ApiError> {
     if state.store.installation_exists(installation).await? {
@@ -95,129 +69,9 @@ async fn require_installation(state: &AppState, installation: &str) -> Result<()
 }
 
 async fn load(state: &AppState, installation: &str) -> Result<Inputs, ApiError> {
-    let Some(stored) = state.store.get_installation(installation).await? else {
-        return Err(ApiError::NotFound(format!(
-            "no installation {installation:?}"
-        )));
-    };
-    let defaults = stored.settings.flight_defaults(&state.defaults);
-    let correlation_limit = StabilityOptions::default().correlation_limit;
-    let outcomes = state.store.flight_outcomes(installation).await?;
-    let imports = state.store.calibration_imports(installation).await?;
-    // The report speaks the unit of the installation's flights, else of its imports, else gon.
-    let unit = outcomes
-        .last()
-        .map(|o| angle_unit(&o.angle_unit))
-        .or_else(|| imports.last().map(|r| r.angle_unit))
-        .unwrap_or(AngleUnit::Gon);
-    let mut records = Vec::with_capacity(outcomes.len() + imports.len());
-    let mut documents = Vec::with_capacity(records.capacity());
-    for outcome in outcomes {
-        let result: AdjustmentResult = match serde_json::from_str(&outcome.result) {
-            Ok(r) => r,
-            Err(e) => {
-                tracing::warn!(flight = %outcome.flight_id, error = %e, "stored result does not decode; day skipped");
-                continue;
-            }
-        };
-        if let Some(record) = DayRecord::from_adjustment(&result, correlation_limit) {
-            records.push(record);
-            documents.push(Some(outcome.document));
-        }
-    }
-    documents.extend(imports.iter().map(|_| None));
-    records.extend(imports);
-    Ok(Inputs {
-        installation: installation.to_string(),
-        records,
-        documents,
-        reviews: state.store.reviews(installation).await?,
-        events: state
-            .store
-            .events(installation)
-            .await?
-            .into_iter()
-            .map(|e| e.event)
-            .collect(),
-        unit,
-        defaults,
-    })
-}
-
-impl Inputs {
-    fn options(
-        &self,
-        from: Option<NaiveDate>,
-        to: Option<NaiveDate>,
-        window: Option<u32>,
-    ) -> StabilityOptions {
-        let mut options = StabilityOptions {
-            installation: Some(self.installation.clone()),
-            angle_unit: self.unit,
-            from,
-            to,
-            ..Default::default()
-        };
-        if let Some(w) = window {
-            options.window_days = w;
-        }
-        options
-    }
-
-    /// The long-term analysis over all days (no date filter).
-    fn long_term(&self) -> StabilityReport {
-        analyse(
-            &self.records,
-            &self.reviews,
-            &self.events,
-            &self.options(None, None, None),
-        )
-    }
-
-    /// Fills `dg_forecast_rms_m` of every dgcal day from its document and `boresight_rad`.
-    fn forecast(&mut self, boresight_rad: [f64; 3]) {
-        let calibration = Calibration {
-            boresight_rad,
-            position_offset_m: None,
-            self_calibration: None,
-        };
-        for (record, document) in self.records.iter_mut().zip(&self.documents) {
-            let Some(document) = document else { continue };
-            match parse_flight(document, &self.defaults) {
-                Ok(flight) => {
-                    record.dg_forecast_rms_m = direct_georeferencing(
-                        &flight,
-                        &calibration,
-                        PointSelection::AllGroundPoints,
-                    )
-                    .rms_m;
-                }
-                Err(e) => {
-                    tracing::warn!(day = %record.day, error = %e, "stored flight no longer parses; no DG forecast");
-                }
-            }
-        }
-    }
-}
-
-/// The recommended boresight of a report in radians.
-fn recommended_rad(report: &StabilityReport, unit: AngleUnit) -> Option<[f64; 3]> {
-    let b = report.recommended.boresight.as_ref()?;
-    Some(b.as_array().map(|a| a.value * unit.to_rad()))
-}
-
-/// The full report: long-term pass, DG forecast, the caller's pass. Also returns the long-term
-/// report, whose recommendation is the one to keep as issued.
-fn full_report(
-    mut inputs: Inputs,
-    options: &StabilityOptions,
-) -> (StabilityReport, StabilityReport) {
-    let long_term = inputs.long_term();
-    if let Some(boresight) = recommended_rad(&long_term, inputs.unit) {
-        inputs.forecast(boresight);
-    }
-    let report = analyse(&inputs.records, &inputs.reviews, &inputs.events, options);
-    (report, long_term)
+    monitoring::load(&state.store, installation, &state.defaults)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no installation {installation:?}")))
 }
 
 async fn blocking<R: Send + 'static>(
@@ -228,11 +82,12 @@ async fn blocking<R: Send + 'static>(
         .map_err(|e| ApiError::Internal(format!("stability task: {e}")))
 }
 
-/// After a write: keep the recommendation as issued if it changed.
+/// After a write (inside its [`ChangeGuard`](crate::monitoring::ChangeGuard)): keep the
+/// recommendation as issued if it changed. The DG forecasts follow in the background.
 async fn refresh_recommendation(state: &AppState, installation: &str) -> Result<(), ApiError> {
     let inputs = load(state, installation).await?;
     let unit = inputs.unit;
-    let report = blocking(move || inputs.long_term()).await?;
+    let report = blocking(move || inputs.report(&inputs.options(None, None, None))).await?;
     state
         .store
         .record_recommendation(installation, &report.recommended, unit)
@@ -415,6 +270,7 @@ async fn import_calibrations(
     let body: ImportBody = decode(&body)?;
     let source = body.source.trim().to_string();
     let records = import_records(&installation, body)?;
+    let _change = state.forecasts.change(&installation);
     state.store.import_calibrations(&records).await?;
     tracing::info!(installation = %installation, source = %source, days = records.len(), "calibrations imported");
     refresh_recommendation(&state, &installation).await?;
@@ -466,6 +322,7 @@ async fn put_review(
         )));
     }
     let who = reviewer(&auth.0);
+    let _change = state.forecasts.change(&installation);
     let review = state
         .store
         .add_review(&installation, day, body.excluded, reason, &who)
@@ -505,6 +362,7 @@ async fn post_event(
         note: note.to_string(),
         segments: body.segments,
     };
+    let _change = state.forecasts.change(&installation);
     let stored = state.store.add_event(&installation, &event).await?;
     tracing::info!(installation = %installation, %day, kind = ?event.kind, segments = event.segments, "event recorded");
     refresh_recommendation(&state, &installation).await?;
@@ -550,13 +408,9 @@ async fn report_for(
         })
         .transpose()?;
     let inputs = load(state, installation).await?;
-    let unit = inputs.unit;
     let options = inputs.options(from, to, window);
-    let (report, long_term) = blocking(move || full_report(inputs, &options)).await?;
-    state
-        .store
-        .record_recommendation(installation, &long_term.recommended, unit)
-        .await?;
+    let mut report = blocking(move || inputs.report(&options)).await?;
+    report.dg_forecast_summary.refreshing = state.forecasts.is_refreshing(installation);
     Ok(report)
 }
 
@@ -629,17 +483,11 @@ async fn recommendation(
     let on = query_day(&query, "on")?.unwrap_or_else(|| Utc::now().date_naive());
     let inputs = load(&state, &installation).await?;
     let unit = inputs.unit;
-    let (history, long_term) = blocking(move || {
+    let history = blocking(move || {
         let options = inputs.options(None, None, None);
-        let history =
-            recommendation_history(&inputs.records, &inputs.reviews, &inputs.events, &options);
-        (history, inputs.long_term())
+        recommendation_history(&inputs.records, &inputs.reviews, &inputs.events, &options)
     })
     .await?;
-    state
-        .store
-        .record_recommendation(&installation, &long_term.recommended, unit)
-        .await?;
     Ok(Json(RecommendationAnswer {
         recommended: recommended_on(&history, on).cloned(),
         issued: state.store.issued_recommendation(&installation, on).await?,

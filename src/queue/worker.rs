@@ -14,6 +14,7 @@ use tracing::Instrument;
 use super::runner::{JobError, panic_message, run_engine};
 use crate::adjust::AdjustmentResult;
 use crate::flight::FlightDefaults;
+use crate::monitoring::ForecastRefresher;
 use crate::store::{ClaimedJob, JobId, JobState, ResultColumns, Store};
 use crate::telemetry::spawn_blocking_in_span;
 
@@ -41,6 +42,7 @@ pub struct WorkerPool {
     options: PoolOptions,
     wake: Arc<Notify>,
     engine: Engine,
+    refresher: Option<ForecastRefresher>,
 }
 
 impl std::fmt::Debug for WorkerPool {
@@ -70,7 +72,14 @@ impl WorkerPool {
             options,
             wake: Arc::new(Notify::new()),
             engine,
+            refresher: None,
         }
+    }
+
+    /// Has `refresher` bring the installation's DG forecasts up to date after each result.
+    pub fn with_refresher(mut self, refresher: ForecastRefresher) -> Self {
+        self.refresher = Some(refresher);
+        self
     }
 
     /// Wakes an idle pool at once (after an ingest) instead of at the next poll.
@@ -196,6 +205,7 @@ impl WorkerPool {
 
     async fn adjust_and_store(&self, job: ClaimedJob) -> Result<(), JobError> {
         let id = job.id;
+        let installation = job.flight.installation.clone();
         let defaults = self.defaults.clone();
         let run = self.engine.clone();
         let engine = spawn_blocking_in_span(move || {
@@ -219,6 +229,7 @@ impl WorkerPool {
                 "result does not serialise: {e}"
             )))
         })?;
+        let _change = self.refresher.as_ref().map(|r| r.change(&installation));
         if !self.store.complete_job(id, &columns, &json).await? {
             tracing::warn!("job was no longer running; result discarded (it runs again)");
         }

@@ -40,6 +40,8 @@ pub struct CombinedDay {
     pub check_rms_dg_m: Option<[f64; 3]>,
     pub check_rms_integrated_m: Option<[f64; 3]>,
     pub dg_forecast_rms_m: Option<[f64; 3]>,
+    /// The boresight the forecast applied (rad): the first flight's that states one.
+    pub dg_forecast_boresight_rad: Option<[f64; 3]>,
 }
 
 /// Drops duplicates (same day, source and flight id: the later record in input order wins, as a
@@ -111,6 +113,7 @@ fn combine(day: NaiveDate, flights: &[&DayRecord]) -> CombinedDay {
         check_rms_dg_m: pooled(flights.iter().map(|r| r.check_rms_dg_m)),
         check_rms_integrated_m: pooled(flights.iter().map(|r| r.check_rms_integrated_m)),
         dg_forecast_rms_m: pooled(flights.iter().map(|r| r.dg_forecast_rms_m)),
+        dg_forecast_boresight_rad: flights.iter().find_map(|r| r.dg_forecast_boresight_rad),
     }
 }
 

@@ -84,6 +84,9 @@ pub struct DayRecord {
     /// Check-point RMS of direct georeferencing with the long-term calibration (table 5),
     /// computed elsewhere and passed in.
     pub dg_forecast_rms_m: Option<[f64; 3]>,
+    /// The boresight [Δω, Δφ, Δκ] (rad) that forecast applied, where known.
+    #[serde(default)]
+    pub dg_forecast_boresight_rad: Option<[f64; 3]>,
 }
 
 /// A reviewer's decision on a day. Reviews are a history: all are kept, the latest (by `at`,
@@ -222,6 +225,7 @@ impl DayRecord {
             check_rms_dg_m: result.check_points.direct_georeferencing.rms_m,
             check_rms_integrated_m: result.check_points.integrated.rms_m,
             dg_forecast_rms_m: None,
+            dg_forecast_boresight_rad: None,
         })
     }
 }

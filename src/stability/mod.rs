@@ -87,6 +87,45 @@ pub fn analyse(
     analysis.report(events, options)
 }
 
+/// The calibration the DG forecast (seed paper table 5) applies to each day: the mean boresight
+/// (rad) of the accepted days of the day's segment — the recommendation of that segment, so
+/// that days before a calibration-changing event are forecast with their own segment's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForecastCalibrations {
+    /// Segment k + 1 starts at `starts[k]`.
+    starts: Vec<NaiveDate>,
+    boresight_rad: Vec<Option<[f64; 3]>>,
+}
+
+impl ForecastCalibrations {
+    /// The boresight to apply to `day`; `None` where its segment has no accepted day.
+    pub fn for_day(&self, day: NaiveDate) -> Option<[f64; 3]> {
+        let k = self.starts.partition_point(|&s| s <= day);
+        self.boresight_rad.get(k).copied().flatten()
+    }
+}
+
+/// The long-term report (over all days, `options.from`/`to` ignored) and the calibrations the
+/// DG forecast applies, from one analysis.
+pub fn forecast_calibrations(
+    days: &[DayRecord],
+    reviews: &[Review],
+    events: &[Event],
+    options: &StabilityOptions,
+) -> (StabilityReport, ForecastCalibrations) {
+    let options = StabilityOptions {
+        from: None,
+        to: None,
+        ..options.clone()
+    };
+    let analysis = Analysis::run(days, reviews, events, &options);
+    let calibrations = ForecastCalibrations {
+        starts: analysis.segment_starts.clone(),
+        boresight_rad: recommend::segment_means(&analysis.judged()),
+    };
+    (analysis.report(events, &options), calibrations)
+}
+
 /// The recommended calibration as it stands after each change, judged with today's flags and
 /// reviews (the store keeps what was actually issued at the time). Look a date up with
 /// [`recommended_on`].
@@ -260,14 +299,20 @@ impl<'r> Analysis<'r> {
             .days
             .iter()
             .filter_map(|d| {
-                d.dg_forecast_rms_m
-                    .map(|rms_m| DgForecastRow { day: d.day, rms_m })
+                d.dg_forecast_rms_m.map(|rms_m| DgForecastRow {
+                    day: d.day,
+                    rms_m,
+                    boresight: d
+                        .dg_forecast_boresight_rad
+                        .map(|b| b.map(|x| tidy(unit.from_rad(x)))),
+                })
             })
             .collect();
         let dg_rows: Vec<[f64; 3]> = dg_forecast.iter().map(|r| r.rms_m).collect();
         let dg_forecast_summary = DgForecastSummary {
             n: dg_rows.len(),
             mean_rms_m: summarise(&dg_rows).mean,
+            refreshing: false,
         };
 
         let mut event_reports: Vec<EventReport> = events

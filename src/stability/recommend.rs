@@ -88,6 +88,24 @@ pub(crate) fn recommended(
     }
 }
 
+/// The mean boresight (rad) of the accepted days of each segment, `None` where it has none.
+pub(crate) fn segment_means(judged: &Judged<'_>) -> Vec<Option<[f64; 3]>> {
+    (0..=judged.segment_starts.len())
+        .map(|k| {
+            let mut members = (0..judged.days.len())
+                .filter(|&i| judged.segment[i] == k && !judged.excluded[i])
+                .map(|i| judged.days[i].boresight);
+            let first = members.next()?;
+            let mut moments = Moments3::new(first);
+            moments.add(&first);
+            for b in members {
+                moments.add(&b);
+            }
+            moments.mean()
+        })
+        .collect()
+}
+
 /// The recommendation valid from `valid_from` until the next entry's.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RecommendationEntry {

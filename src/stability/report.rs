@@ -130,6 +130,10 @@ pub struct RollingRow {
 pub struct DgForecastRow {
     pub day: NaiveDate,
     pub rms_m: [f64; 3],
+    /// The boresight [Δω, Δφ, Δκ] the forecast applied, in the report's unit, where known
+    /// (imports state only the RMS).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub boresight: Option<[f64; 3]>,
 }
 
 /// Mean of the per-day DG RMS (table 5's last row).
@@ -137,6 +141,10 @@ pub struct DgForecastRow {
 pub struct DgForecastSummary {
     pub n: usize,
     pub mean_rms_m: Option<[f64; 3]>,
+    /// True while the service is still applying a changed long-term calibration to the days
+    /// (the forecasts are recomputed in the background after every new result, review, import
+    /// or event); the rows then show the calibration each one applied.
+    pub refreshing: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -10,6 +10,7 @@
 //! loss), foreign keys on and a busy timeout; writes run in `BEGIN IMMEDIATE` transactions,
 //! which take the write lock up front instead of failing on upgrade.
 
+mod day_records;
 pub(crate) mod flights;
 mod installations;
 mod jobs;
@@ -22,6 +23,7 @@ use std::time::Duration;
 use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
+pub use day_records::{StoredDayRecord, StoredForecast, day_record_json};
 pub use flights::{FlightSummary, IngestOutcome, NewFlight, StoredFlight};
 pub use installations::{Installation, InstallationSettings, PriorSettings};
 pub use jobs::{ClaimedJob, JobId, JobState, JobView, QueueCounts};
@@ -80,6 +82,16 @@ enum Backend {
 #[derive(Debug, Clone)]
 pub struct Store {
     backend: Backend,
+}
+
+/// Three nullable REAL columns as one triple: `None` unless all three are set.
+fn triple(r: &sqlx::sqlite::SqliteRow, names: [&str; 3]) -> Result<Option<[f64; 3]>, StoreError> {
+    use sqlx::Row;
+    let [a, b, c] = names.map(|n| r.try_get::<Option<f64>, _>(n));
+    Ok(match (a?, b?, c?) {
+        (Some(a), Some(b), Some(c)) => Some([a, b, c]),
+        _ => None,
+    })
 }
 
 /// The statement that opens every write transaction.

@@ -5,7 +5,7 @@ use serde::Serialize;
 use sqlx::Row;
 
 use super::jobs::JobId;
-use super::{BEGIN_WRITE, Backend, Store, StoreError};
+use super::{BEGIN_WRITE, Backend, Store, StoreError, triple};
 use crate::adjust::AdjustmentResult;
 use crate::adjust::result::{Estimate, TestedEstimate};
 use crate::flight::AngleUnit;
@@ -28,6 +28,8 @@ pub struct ResultColumns {
     pub dg_rms_m: Option<[f64; 3]>,
     pub integrated_rms_m: Option<[f64; 3]>,
     pub flagged_observations: i64,
+    /// The stability analysis's record of the result (`day_records.rs`).
+    pub day_record: String,
 }
 
 fn angle_unit(name: &str) -> Result<AngleUnit, StoreError> {
@@ -74,6 +76,7 @@ impl ResultColumns {
             dg_rms_m: r.check_points.direct_georeferencing.rms_m,
             integrated_rms_m: r.check_points.integrated.rms_m,
             flagged_observations: i64::try_from(r.flagged_observations.len()).unwrap_or(i64::MAX),
+            day_record: super::day_records::day_record_json(r)?,
         })
     }
 }
@@ -97,14 +100,6 @@ fn value(e: Option<Estimate>) -> Option<f64> {
 
 fn sigma(e: Option<Estimate>) -> Option<f64> {
     e.map(|e| e.sigma)
-}
-
-fn triple(r: &sqlx::sqlite::SqliteRow, names: [&str; 3]) -> Result<Option<[f64; 3]>, StoreError> {
-    let [a, b, c] = names.map(|n| r.try_get::<Option<f64>, _>(n));
-    Ok(match (a?, b?, c?) {
-        (Some(a), Some(b), Some(c)) => Some([a, b, c]),
-        _ => None,
-    })
 }
 
 impl Store {
@@ -147,9 +142,9 @@ impl Store {
                  eo_std_x_m, eo_std_y_m, eo_std_z_m, eo_std_omega, eo_std_phi, eo_std_kappa,
                  dg_rms_x_m, dg_rms_y_m, dg_rms_z_m,
                  integrated_rms_x_m, integrated_rms_y_m, integrated_rms_z_m,
-                 flagged_observations, result)
+                 flagged_observations, result, day_record)
              values (?, ?, ?, ?, ?, ?, ?,  ?, ?, ?, ?, ?, ?,  ?, ?, ?, ?, ?, ?,  ?, ?, ?, ?, ?, ?,
-                     ?, ?, ?, ?, ?, ?,  ?, ?, ?,  ?, ?, ?,  ?, ?)",
+                     ?, ?, ?, ?, ?, ?,  ?, ?, ?,  ?, ?, ?,  ?, ?, ?)",
         )
         .bind(id.0)
         .bind(flight)
@@ -190,6 +185,7 @@ impl Store {
         .bind(int[2])
         .bind(columns.flagged_observations)
         .bind(result_json)
+        .bind(&columns.day_record)
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;

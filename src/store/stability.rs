@@ -7,21 +7,9 @@ use serde::Serialize;
 use sqlx::Row;
 use sqlx::sqlite::SqliteRow;
 
-use super::{BEGIN_WRITE, Backend, Store, StoreError};
+use super::{BEGIN_WRITE, Backend, Store, StoreError, triple};
 use crate::flight::AngleUnit;
 use crate::stability::{DayRecord, Event, EventKind, Recommended, Review};
-
-/// The latest result of one flight, with the document it was computed from.
-#[derive(Debug, Clone)]
-pub struct FlightOutcome {
-    pub flight_id: String,
-    pub day: NaiveDate,
-    pub angle_unit: String,
-    /// The full api-v1 result JSON.
-    pub result: String,
-    /// The posted document, byte for byte.
-    pub document: Vec<u8>,
-}
 
 /// A recommendation as the service issued it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -40,16 +28,6 @@ pub struct StoredEvent {
     pub created_at: String,
     #[serde(flatten)]
     pub event: Event,
-}
-
-fn triple(row: &SqliteRow, names: [&str; 3]) -> Result<Option<[f64; 3]>, StoreError> {
-    let a: Option<f64> = row.try_get(names[0])?;
-    let b: Option<f64> = row.try_get(names[1])?;
-    let c: Option<f64> = row.try_get(names[2])?;
-    Ok(match (a, b, c) {
-        (Some(a), Some(b), Some(c)) => Some([a, b, c]),
-        _ => None,
-    })
 }
 
 fn date(text: &str, what: &'static str) -> Result<NaiveDate, StoreError> {
@@ -179,35 +157,6 @@ impl Store {
                 .fetch_all(pool)
                 .await?;
         rows.iter().map(import_record).collect()
-    }
-
-    /// The latest result of every flight of the installation that has one, in ingestion order.
-    pub async fn flight_outcomes(
-        &self,
-        installation: &str,
-    ) -> Result<Vec<FlightOutcome>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let rows = sqlx::query(
-            "select f.flight_id, f.day, f.angle_unit, f.document, r.result
-             from flights f
-             join results r on r.id = (select max(id) from results where flight = f.id)
-             where f.installation = ? order by f.id",
-        )
-        .bind(installation)
-        .fetch_all(pool)
-        .await?;
-        rows.iter()
-            .map(|r| {
-                let day: String = r.try_get("day")?;
-                Ok(FlightOutcome {
-                    flight_id: r.try_get("flight_id")?,
-                    day: date(&day, "flight day")?,
-                    angle_unit: r.try_get("angle_unit")?,
-                    result: r.try_get("result")?,
-                    document: r.try_get("document")?,
-                })
-            })
-            .collect()
     }
 
     /// Whether the installation has a flight or an imported calibration on `day`.

@@ -157,6 +157,25 @@ impl TestServer {
         wait_for_job(&self.client, &self.url(""), job).await
     }
 
+    /// The stability report of `installation` once its DG forecasts are current (the service
+    /// refreshes them in the background after each result, review, import or event).
+    pub async fn settled_stability(&self, installation: &str) -> Value {
+        let path = format!("/v1/installations/{installation}/stability");
+        let deadline = std::time::Instant::now() + Duration::from_secs(60);
+        loop {
+            let (status, report) = self.get(&path, None).await;
+            assert_eq!(status, 200, "{report}");
+            if report["dg_forecast_summary"]["refreshing"] == false {
+                return report;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "forecasts of {installation} still refreshing after 60 s"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+
     /// Graceful stop; returns once the application has ended.
     pub async fn stop(self) {
         self.shutdown.cancel();

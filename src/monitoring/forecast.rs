@@ -1,0 +1,288 @@
+//! The DG forecast of seed paper table 5, kept current in the background: after every change to
+//! an installation (a new result, a review, an import, an event) the long-term analysis is run
+//! once, the recommendation is kept as issued, and every result whose cached forecast applied
+//! another calibration than its segment's current one is intersected again
+//! ([`direct_georeferencing`] of all its ground points from the GNSS/INS EO corrected by that
+//! boresight) and stored. Requests for one installation coalesce: a burst of results costs one
+//! analysis and, where the calibration moved, one pass over the documents.
+
+use std::collections::BTreeSet;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Instant;
+
+use tokio::sync::Notify;
+use tokio_util::sync::CancellationToken;
+use tracing::Instrument;
+
+use super::{Inputs, load};
+use crate::adjust::{Calibration, PointSelection, direct_georeferencing};
+use crate::flight::{FlightDefaults, parse_flight};
+use crate::stability::forecast_calibrations;
+use crate::store::{Store, StoreError, StoredForecast};
+use crate::telemetry::spawn_blocking_in_span;
+
+/// A cached forecast is kept while its boresight differs from the calibration to apply by at
+/// most this much on every angle (rad): 1e-7 rad moves a ground point by 0.2 mm at 2 km flying
+/// height, three orders below the decimetre DG accuracy the forecast reports. Without it every
+/// new day would shift the long-term mean by a hair and re-intersect ten years of flights.
+pub const FORECAST_TOLERANCE_RAD: f64 = 1e-7;
+
+/// Documents parsed and intersected per blocking task and per write transaction.
+const CHUNK: usize = 64;
+
+#[derive(Debug, Default)]
+struct State {
+    queued: BTreeSet<String>,
+    running: Option<String>,
+    /// Changes being written right now (a [`ChangeGuard`] each), by installation.
+    changing: Vec<String>,
+}
+
+#[derive(Debug)]
+struct Inner {
+    store: Store,
+    defaults: FlightDefaults,
+    state: Mutex<State>,
+    wake: Notify,
+}
+
+/// Handle to the background task that keeps forecasts and recommendations current.
+#[derive(Debug, Clone)]
+pub struct ForecastRefresher {
+    inner: Arc<Inner>,
+}
+
+/// Held while a change to an installation is written; its drop requests the refresh. Until then
+/// reports say `refreshing`, so no reader sees a new day without knowing its forecast is due.
+#[derive(Debug)]
+pub struct ChangeGuard {
+    refresher: ForecastRefresher,
+    installation: String,
+}
+
+impl Drop for ChangeGuard {
+    fn drop(&mut self) {
+        let mut state = self.refresher.lock();
+        if let Some(i) = state.changing.iter().position(|n| *n == self.installation) {
+            state.changing.swap_remove(i);
+        }
+        state.queued.insert(std::mem::take(&mut self.installation));
+        drop(state);
+        self.refresher.inner.wake.notify_one();
+    }
+}
+
+/// What one refresh did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RefreshOutcome {
+    /// Forecasts computed (their calibration had moved, or there was none yet).
+    pub computed: usize,
+    /// Forecasts dropped: their segment has no accepted day to take a calibration from.
+    pub cleared: usize,
+    /// Whether a changed recommendation was kept as issued.
+    pub recommendation_issued: bool,
+}
+
+impl ForecastRefresher {
+    /// `defaults`: the service's fallback sigmas (documents are parsed with the installation's
+    /// settings over them, as the worker does).
+    pub fn new(store: Store, defaults: FlightDefaults) -> Self {
+        Self {
+            inner: Arc::new(Inner {
+                store,
+                defaults,
+                state: Mutex::default(),
+                wake: Notify::new(),
+            }),
+        }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State> {
+        // The state is a few sets: a panic elsewhere cannot leave it inconsistent.
+        self.inner
+            .state
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+
+    /// Marks a change to `installation` in progress; the refresh is requested when the guard
+    /// drops (after the change is committed, or abandoned).
+    pub fn change(&self, installation: &str) -> ChangeGuard {
+        self.lock().changing.push(installation.to_string());
+        ChangeGuard {
+            refresher: self.clone(),
+            installation: installation.to_string(),
+        }
+    }
+
+    /// Asks for a refresh of `installation` (coalesced with any already queued).
+    pub fn request(&self, installation: &str) {
+        self.lock().queued.insert(installation.to_string());
+        self.inner.wake.notify_one();
+    }
+
+    /// Whether a refresh of `installation` is queued, running, or about to be requested.
+    pub fn is_refreshing(&self, installation: &str) -> bool {
+        let state = self.lock();
+        state.queued.contains(installation)
+            || state.running.as_deref() == Some(installation)
+            || state.changing.iter().any(|n| n == installation)
+    }
+
+    /// Refreshes queued installations one at a time until `cancel` fires.
+    pub async fn run(self, cancel: CancellationToken) {
+        loop {
+            let next = {
+                let mut state = self.lock();
+                let next = state.queued.pop_first();
+                state.running.clone_from(&next);
+                next
+            };
+            let Some(installation) = next else {
+                tokio::select! {
+                    () = cancel.cancelled() => return,
+                    () = self.inner.wake.notified() => continue,
+                }
+            };
+            let span = tracing::info_span!("dg_forecast_refresh", installation = %installation);
+            let started = Instant::now();
+            let outcome = tokio::select! {
+                () = cancel.cancelled() => None,
+                outcome = self.refresh_now(&installation).instrument(span.clone()) => Some(outcome),
+            };
+            self.lock().running = None;
+            let Some(outcome) = outcome else { return };
+            metrics::histogram!("dgcal_forecast_refresh_seconds")
+                .record(started.elapsed().as_secs_f64());
+            let _enter = span.enter();
+            match outcome {
+                Ok(o) => tracing::debug!(
+                    computed = o.computed,
+                    cleared = o.cleared,
+                    recommendation_issued = o.recommendation_issued,
+                    duration_ms = started.elapsed().as_millis() as u64,
+                    "forecasts current"
+                ),
+                // A later change requests another try; the last forecasts stay served.
+                Err(e) => tracing::warn!(error = %e, "forecast refresh failed"),
+            }
+        }
+    }
+
+    /// One refresh of `installation`, now (the background task's unit of work; tests and
+    /// benchmarks call it directly).
+    pub async fn refresh_now(&self, installation: &str) -> Result<RefreshOutcome, StoreError> {
+        let store = &self.inner.store;
+        let Some(inputs) = load(store, installation, &self.inner.defaults).await? else {
+            return Ok(RefreshOutcome::default());
+        };
+        let unit = inputs.unit;
+        let (inputs, report, plan) = spawn_blocking_in_span(move || {
+            let options = inputs.options(None, None, None);
+            let (report, calibrations) =
+                forecast_calibrations(&inputs.records, &inputs.reviews, &inputs.events, &options);
+            let plan = Plan::of(&inputs, |day| calibrations.for_day(day));
+            (inputs, report, plan)
+        })
+        .await
+        .map_err(|e| StoreError::Constraint(format!("forecast analysis: {e}")))?;
+        let recommendation_issued = store
+            .record_recommendation(installation, &report.recommended, unit)
+            .await?;
+        let defaults = Arc::new(inputs.defaults);
+        for chunk in plan.stale.chunks(CHUNK) {
+            let ids: Vec<i64> = chunk.iter().map(|(id, _)| *id).collect();
+            let documents = store.result_documents(&ids).await?;
+            let work: Vec<(i64, [f64; 3], Vec<u8>)> = chunk
+                .iter()
+                .filter_map(|&(id, boresight)| {
+                    let doc = documents.iter().find(|(r, _)| *r == id)?;
+                    Some((id, boresight, doc.1.clone()))
+                })
+                .collect();
+            let defaults = defaults.clone();
+            let forecasts = spawn_blocking_in_span(move || {
+                work.into_iter()
+                    .map(|(id, boresight, doc)| forecast(id, boresight, &doc, &defaults))
+                    .collect::<Vec<_>>()
+            })
+            .await
+            .map_err(|e| StoreError::Constraint(format!("forecast: {e}")))?;
+            store.put_forecasts(&forecasts, &[]).await?;
+            metrics::counter!("dgcal_forecasts_computed_total").increment(forecasts.len() as u64);
+        }
+        if !plan.cleared.is_empty() {
+            store.put_forecasts(&[], &plan.cleared).await?;
+        }
+        Ok(RefreshOutcome {
+            computed: plan.stale.len(),
+            cleared: plan.cleared.len(),
+            recommendation_issued,
+        })
+    }
+}
+
+/// Which cached forecasts must go or be computed again.
+#[derive(Debug, Default)]
+struct Plan {
+    /// (result, boresight to apply).
+    stale: Vec<(i64, [f64; 3])>,
+    cleared: Vec<i64>,
+}
+
+impl Plan {
+    fn of(inputs: &Inputs, calibration: impl Fn(chrono::NaiveDate) -> Option<[f64; 3]>) -> Self {
+        let mut plan = Self::default();
+        for (record, result) in inputs.records.iter().zip(&inputs.results) {
+            let Some((id, has_forecast)) = *result else {
+                continue;
+            };
+            match calibration(record.day) {
+                None if has_forecast => plan.cleared.push(id),
+                None => {}
+                Some(target) => {
+                    let current = record.dg_forecast_boresight_rad.filter(|_| has_forecast);
+                    let moved = current.is_none_or(|c| {
+                        c.iter()
+                            .zip(&target)
+                            .any(|(a, b)| (a - b).abs() > FORECAST_TOLERANCE_RAD)
+                    });
+                    if moved {
+                        plan.stale.push((id, target));
+                    }
+                }
+            }
+        }
+        plan
+    }
+}
+
+/// The forecast of one stored document; a document that no longer parses gets an empty one
+/// (and a warning) rather than being retried on every refresh.
+fn forecast(
+    result: i64,
+    boresight_rad: [f64; 3],
+    document: &[u8],
+    defaults: &FlightDefaults,
+) -> StoredForecast {
+    let set = match parse_flight(document, defaults) {
+        Ok(flight) => {
+            let calibration = Calibration {
+                boresight_rad,
+                position_offset_m: None,
+                self_calibration: None,
+            };
+            direct_georeferencing(&flight, &calibration, PointSelection::AllGroundPoints)
+        }
+        Err(e) => {
+            tracing::warn!(result, error = %e, "stored flight no longer parses; no DG forecast");
+            Default::default()
+        }
+    };
+    StoredForecast {
+        result,
+        boresight_rad,
+        rms_m: set.rms_m,
+        points: set.points.len(),
+    }
+}

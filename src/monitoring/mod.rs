@@ -1,0 +1,107 @@
+//! Long-term monitoring of an installation (issue 4) between the store and the HTTP edge: its
+//! days read from the store ([`load`]), analysed by [`crate::stability`], and the DG forecasts
+//! and issued recommendations kept current in the background ([`ForecastRefresher`]).
+//!
+//! Reads never write and never parse a flight document: a report is one query for the days
+//! (each result's [`DayRecord`] and its cached forecast, migration 0003), two small ones for
+//! reviews and events, and one [`analyse`]. The expensive part of table 5 — intersecting every
+//! day's ground points with the long-term calibration — runs after each write instead.
+//!
+//! [`DayRecord`]: crate::stability::DayRecord
+
+mod forecast;
+
+use chrono::NaiveDate;
+
+pub use forecast::{ChangeGuard, FORECAST_TOLERANCE_RAD, ForecastRefresher, RefreshOutcome};
+
+use crate::flight::{AngleUnit, FlightDefaults};
+use crate::stability::{DayRecord, Event, Review, StabilityOptions, StabilityReport, analyse};
+use crate::store::{Store, StoreError};
+
+/// Everything the analysis of one installation needs, read from the store.
+#[derive(Debug, Clone)]
+pub struct Inputs {
+    pub installation: String,
+    /// The installation's dgcal results (latest per flight, ingestion order), then its imports.
+    pub records: Vec<DayRecord>,
+    /// Per record: the `results.id` of a dgcal record and whether it has a cached forecast;
+    /// `None` for imports.
+    pub results: Vec<Option<(i64, bool)>>,
+    pub reviews: Vec<Review>,
+    pub events: Vec<Event>,
+    /// The unit of the installation's flights, else of its imports, else gon.
+    pub unit: AngleUnit,
+    /// The sigmas and options its documents are parsed with.
+    pub defaults: FlightDefaults,
+}
+
+/// Reads an installation's inputs; `None` where it does not exist.
+pub async fn load(
+    store: &Store,
+    installation: &str,
+    service_defaults: &FlightDefaults,
+) -> Result<Option<Inputs>, StoreError> {
+    let Some(stored) = store.get_installation(installation).await? else {
+        return Ok(None);
+    };
+    let days = store.day_records(installation).await?;
+    let imports = store.calibration_imports(installation).await?;
+    let unit = days
+        .last()
+        .map(|d| d.record.angle_unit)
+        .or_else(|| imports.last().map(|r| r.angle_unit))
+        .unwrap_or(AngleUnit::Gon);
+    let mut records = Vec::with_capacity(days.len() + imports.len());
+    let mut results = Vec::with_capacity(records.capacity());
+    for d in days {
+        results.push(Some((d.result, d.has_forecast)));
+        records.push(d.record);
+    }
+    results.extend(imports.iter().map(|_| None));
+    records.extend(imports);
+    Ok(Some(Inputs {
+        installation: installation.to_string(),
+        records,
+        results,
+        reviews: store.reviews(installation).await?,
+        events: store
+            .events(installation)
+            .await?
+            .into_iter()
+            .map(|e| e.event)
+            .collect(),
+        unit,
+        defaults: stored.settings.flight_defaults(service_defaults),
+    }))
+}
+
+impl Inputs {
+    /// The analysis options for a query: the installation's unit, the caller's range and window.
+    pub fn options(
+        &self,
+        from: Option<NaiveDate>,
+        to: Option<NaiveDate>,
+        window_days: Option<u32>,
+    ) -> StabilityOptions {
+        let mut options = StabilityOptions {
+            installation: Some(self.installation.clone()),
+            angle_unit: self.unit,
+            from,
+            to,
+            ..Default::default()
+        };
+        if let Some(w) = window_days {
+            options.window_days = w;
+        }
+        options
+    }
+
+    /// The report with `options`, the cached forecasts as they stand.
+    pub fn report(&self, options: &StabilityOptions) -> StabilityReport {
+        analyse(&self.records, &self.reviews, &self.events, options)
+    }
+}
+
+#[cfg(test)]
+mod tests;
