@@ -14,11 +14,11 @@ use tokio::sync::Notify;
 use tokio_util::sync::CancellationToken;
 use tracing::Instrument;
 
-use super::{Inputs, load};
+use super::load;
 use crate::adjust::{Calibration, PointSelection, direct_georeferencing};
 use crate::flight::{FlightDefaults, parse_flight};
 use crate::stability::forecast_calibrations;
-use crate::store::{Store, StoreError, StoredForecast};
+use crate::store::{Store, StoreError, StoredDayRecord};
 use crate::telemetry::spawn_blocking_in_span;
 
 /// A cached forecast is kept while its boresight differs from the calibration to apply by at
@@ -176,12 +176,13 @@ impl ForecastRefresher {
         let Some(inputs) = load(store, installation, &self.inner.defaults).await? else {
             return Ok(RefreshOutcome::default());
         };
+        let rows = store.day_record_rows(installation).await?;
         let unit = inputs.unit;
         let (inputs, report, plan) = spawn_blocking_in_span(move || {
             let options = inputs.options(None, None, None);
             let (report, calibrations) =
                 forecast_calibrations(&inputs.records, &inputs.reviews, &inputs.events, &options);
-            let plan = Plan::of(&inputs, |day| calibrations.for_day(day));
+            let plan = Plan::of(rows, |day| calibrations.for_day(day));
             (inputs, report, plan)
         })
         .await
@@ -190,33 +191,47 @@ impl ForecastRefresher {
             .record_recommendation(installation, &report.recommended, unit)
             .await?;
         let defaults = Arc::new(inputs.defaults);
-        for chunk in plan.stale.chunks(CHUNK) {
-            let ids: Vec<i64> = chunk.iter().map(|(id, _)| *id).collect();
+        let computed = plan.stale.len();
+        let mut stale = plan.stale;
+        while !stale.is_empty() {
+            let chunk: Vec<(StoredDayRecord, [f64; 3])> =
+                stale.drain(..CHUNK.min(stale.len())).collect();
+            let ids: Vec<i64> = chunk.iter().map(|(row, _)| row.result).collect();
             let documents = store.result_documents(&ids).await?;
-            let work: Vec<(i64, [f64; 3], Vec<u8>)> = chunk
-                .iter()
-                .filter_map(|&(id, boresight)| {
-                    let doc = documents.iter().find(|(r, _)| *r == id)?;
-                    Some((id, boresight, doc.1.clone()))
-                })
-                .collect();
             let defaults = defaults.clone();
-            let forecasts = spawn_blocking_in_span(move || {
-                work.into_iter()
-                    .map(|(id, boresight, doc)| forecast(id, boresight, &doc, &defaults))
+            let updated = spawn_blocking_in_span(move || {
+                chunk
+                    .into_iter()
+                    .map(|(mut row, boresight)| {
+                        let document = documents.iter().find(|(id, _)| *id == row.result);
+                        row.record.dg_forecast_rms_m =
+                            document.and_then(|(_, doc)| forecast(row.result, boresight, doc, &defaults));
+                        row.record.dg_forecast_boresight_rad = Some(boresight);
+                        row
+                    })
                     .collect::<Vec<_>>()
             })
             .await
             .map_err(|e| StoreError::Constraint(format!("forecast: {e}")))?;
-            store.put_forecasts(&forecasts, &[]).await?;
-            metrics::counter!("dgcal_forecasts_computed_total").increment(forecasts.len() as u64);
+            store.update_day_records(&updated).await?;
+            metrics::counter!("dgcal_forecasts_computed_total").increment(updated.len() as u64);
         }
+        let cleared = plan.cleared.len();
         if !plan.cleared.is_empty() {
-            store.put_forecasts(&[], &plan.cleared).await?;
+            let rows: Vec<StoredDayRecord> = plan
+                .cleared
+                .into_iter()
+                .map(|mut row| {
+                    row.record.dg_forecast_rms_m = None;
+                    row.record.dg_forecast_boresight_rad = None;
+                    row
+                })
+                .collect();
+            store.update_day_records(&rows).await?;
         }
         Ok(RefreshOutcome {
-            computed: plan.stale.len(),
-            cleared: plan.cleared.len(),
+            computed,
+            cleared,
             recommendation_issued,
         })
     }
@@ -225,30 +240,30 @@ impl ForecastRefresher {
 /// Which cached forecasts must go or be computed again.
 #[derive(Debug, Default)]
 struct Plan {
-    /// (result, boresight to apply).
-    stale: Vec<(i64, [f64; 3])>,
-    cleared: Vec<i64>,
+    /// Records and the boresight to apply to them.
+    stale: Vec<(StoredDayRecord, [f64; 3])>,
+    cleared: Vec<StoredDayRecord>,
 }
 
 impl Plan {
-    fn of(inputs: &Inputs, calibration: impl Fn(chrono::NaiveDate) -> Option<[f64; 3]>) -> Self {
+    fn of(
+        rows: Vec<StoredDayRecord>,
+        calibration: impl Fn(chrono::NaiveDate) -> Option<[f64; 3]>,
+    ) -> Self {
         let mut plan = Self::default();
-        for (record, result) in inputs.records.iter().zip(&inputs.results) {
-            let Some((id, has_forecast)) = *result else {
-                continue;
-            };
-            match calibration(record.day) {
-                None if has_forecast => plan.cleared.push(id),
+        for row in rows {
+            let current = row.record.dg_forecast_boresight_rad;
+            match calibration(row.record.day) {
+                None if current.is_some() => plan.cleared.push(row),
                 None => {}
                 Some(target) => {
-                    let current = record.dg_forecast_boresight_rad.filter(|_| has_forecast);
                     let moved = current.is_none_or(|c| {
                         c.iter()
                             .zip(&target)
                             .any(|(a, b)| (a - b).abs() > FORECAST_TOLERANCE_RAD)
                     });
                     if moved {
-                        plan.stale.push((id, target));
+                        plan.stale.push((row, target));
                     }
                 }
             }
@@ -257,32 +272,27 @@ impl Plan {
     }
 }
 
-/// The forecast of one stored document; a document that no longer parses gets an empty one
-/// (and a warning) rather than being retried on every refresh.
+/// The DG forecast RMS of one stored document (all its ground points); `None` where none could
+/// be intersected, or where the document no longer parses (with a warning, so that it is not
+/// retried on every refresh: the record keeps the calibration, hence counts as current).
 fn forecast(
     result: i64,
     boresight_rad: [f64; 3],
     document: &[u8],
     defaults: &FlightDefaults,
-) -> StoredForecast {
-    let set = match parse_flight(document, defaults) {
+) -> Option<[f64; 3]> {
+    match parse_flight(document, defaults) {
         Ok(flight) => {
             let calibration = Calibration {
                 boresight_rad,
                 position_offset_m: None,
                 self_calibration: None,
             };
-            direct_georeferencing(&flight, &calibration, PointSelection::AllGroundPoints)
+            direct_georeferencing(&flight, &calibration, PointSelection::AllGroundPoints).rms_m
         }
         Err(e) => {
             tracing::warn!(result, error = %e, "stored flight no longer parses; no DG forecast");
-            Default::default()
+            None
         }
-    };
-    StoredForecast {
-        result,
-        boresight_rad,
-        rms_m: set.rms_m,
-        points: set.points.len(),
     }
 }

@@ -3,8 +3,8 @@
 //! and issued recommendations kept current in the background ([`ForecastRefresher`]).
 //!
 //! Reads never write and never parse a flight document: a report is one query for the days
-//! (each result's [`DayRecord`] and its cached forecast, migration 0003), two small ones for
-//! reviews and events, and one [`analyse`]. The expensive part of table 5 — intersecting every
+//! (each result's [`DayRecord`] with its cached forecast, migration 0003), one for the imports,
+//! two small ones for reviews and events, and one [`analyse`]. The expensive part of table 5 — intersecting every
 //! day's ground points with the long-term calibration — runs after each write instead.
 //!
 //! [`DayRecord`]: crate::stability::DayRecord
@@ -25,9 +25,6 @@ pub struct Inputs {
     pub installation: String,
     /// The installation's dgcal results (latest per flight, ingestion order), then its imports.
     pub records: Vec<DayRecord>,
-    /// Per record: the `results.id` of a dgcal record and whether it has a cached forecast;
-    /// `None` for imports.
-    pub results: Vec<Option<(i64, bool)>>,
     pub reviews: Vec<Review>,
     pub events: Vec<Event>,
     /// The unit of the installation's flights, else of its imports, else gon.
@@ -45,25 +42,17 @@ pub async fn load(
     let Some(stored) = store.get_installation(installation).await? else {
         return Ok(None);
     };
-    let days = store.day_records(installation).await?;
+    let mut records = store.day_records(installation).await?;
     let imports = store.calibration_imports(installation).await?;
-    let unit = days
+    let unit = records
         .last()
-        .map(|d| d.record.angle_unit)
+        .map(|d| d.angle_unit)
         .or_else(|| imports.last().map(|r| r.angle_unit))
         .unwrap_or(AngleUnit::Gon);
-    let mut records = Vec::with_capacity(days.len() + imports.len());
-    let mut results = Vec::with_capacity(records.capacity());
-    for d in days {
-        results.push(Some((d.result, d.has_forecast)));
-        records.push(d.record);
-    }
-    results.extend(imports.iter().map(|_| None));
     records.extend(imports);
     Ok(Some(Inputs {
         installation: installation.to_string(),
         records,
-        results,
         reviews: store.reviews(installation).await?,
         events: store
             .events(installation)

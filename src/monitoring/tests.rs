@@ -97,23 +97,18 @@ async fn forecasts_apply_each_segments_calibration_and_are_computed_once() {
         boresight_rad: mean,
         ..Default::default()
     };
-    let documents = store
-        .result_documents(
-            &inputs
-                .results
-                .iter()
-                .map(|r| r.unwrap().0)
-                .collect::<Vec<_>>(),
-        )
-        .await
-        .unwrap();
+    let rows = store.day_record_rows(INSTALLATION).await.unwrap();
+    let ids: Vec<i64> = rows.iter().map(|r| r.result).collect();
+    let documents = store.result_documents(&ids).await.unwrap();
     assert_eq!(documents.len(), 6);
-    for (record, result) in inputs.records.iter().zip(&inputs.results) {
+    assert_eq!(
+        rows.iter().map(|r| r.record.clone()).collect::<Vec<_>>(),
+        inputs.records
+    );
+    for row in &rows {
+        let record = &row.record;
         assert_eq!(record.dg_forecast_boresight_rad, Some(mean));
-        let (_, document) = documents
-            .iter()
-            .find(|(id, _)| *id == result.unwrap().0)
-            .unwrap();
+        let (_, document) = documents.iter().find(|(id, _)| *id == row.result).unwrap();
         let flight = parse_flight(document, &FlightDefaults::default()).unwrap();
         let direct =
             direct_georeferencing(&flight, &calibration, PointSelection::AllGroundPoints).rms_m;
@@ -203,7 +198,7 @@ async fn results_from_before_the_day_records_are_filled_in_at_start() {
     store_days(&store, 3).await;
     let before = applied(&store).await;
     let pool = store.sqlite().unwrap();
-    sqlx::query("update results set day_record = null")
+    sqlx::query("delete from day_records")
         .execute(pool)
         .await
         .unwrap();

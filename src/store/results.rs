@@ -132,7 +132,7 @@ impl Store {
         let eo_a = columns.eo_std_attitude.map_or([None; 3], |v| v.map(Some));
         let dg = columns.dg_rms_m.map_or([None; 3], |v| v.map(Some));
         let int = columns.integrated_rms_m.map_or([None; 3], |v| v.map(Some));
-        sqlx::query(
+        let row = sqlx::query(
             "insert into results (job, flight, angle_unit, converged, iterations, sigma0, redundancy,
                  boresight_omega, boresight_phi, boresight_kappa,
                  boresight_omega_sigma, boresight_phi_sigma, boresight_kappa_sigma,
@@ -142,9 +142,10 @@ impl Store {
                  eo_std_x_m, eo_std_y_m, eo_std_z_m, eo_std_omega, eo_std_phi, eo_std_kappa,
                  dg_rms_x_m, dg_rms_y_m, dg_rms_z_m,
                  integrated_rms_x_m, integrated_rms_y_m, integrated_rms_z_m,
-                 flagged_observations, result, day_record)
+                 flagged_observations, result)
              values (?, ?, ?, ?, ?, ?, ?,  ?, ?, ?, ?, ?, ?,  ?, ?, ?, ?, ?, ?,  ?, ?, ?, ?, ?, ?,
-                     ?, ?, ?, ?, ?, ?,  ?, ?, ?,  ?, ?, ?,  ?, ?, ?)",
+                     ?, ?, ?, ?, ?, ?,  ?, ?, ?,  ?, ?, ?,  ?, ?)
+             returning id",
         )
         .bind(id.0)
         .bind(flight)
@@ -185,9 +186,14 @@ impl Store {
         .bind(int[2])
         .bind(columns.flagged_observations)
         .bind(result_json)
-        .bind(&columns.day_record)
-        .execute(&mut *tx)
+        .fetch_one(&mut *tx)
         .await?;
+        let result: i64 = row.try_get("id")?;
+        sqlx::query("insert into day_records (result, record) values (?, ?)")
+            .bind(result)
+            .bind(&columns.day_record)
+            .execute(&mut *tx)
+            .await?;
         tx.commit().await?;
         Ok(true)
     }
