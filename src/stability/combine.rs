@@ -10,14 +10,28 @@
 //! - σ0 test: the day fails where any flight failed (the worst statistic/threshold is kept);
 //! - position offsets: inverse-variance mean, significant where any flight found it so;
 //! - strip offsets and high correlations: all of them (strip ids prefixed by the flight where a
-//!   day has several flights).
+//!   day has several flights);
+//! - per-strip attitude EO differences: kept per flight, as strips are only comparable within
+//!   the flight that flew them.
 
 use std::collections::BTreeMap;
 
 use chrono::NaiveDate;
 use nalgebra::{Matrix3, Vector3};
 
-use super::day::{Correlation, DayRecord, Sigma0Check, StripOffset, TestedValue};
+use super::day::{
+    Correlation, DayRecord, Sigma0Check, StripAttitudeDifference, StripOffset, TestedValue,
+};
+
+/// One flight's per-strip attitude EO differences.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightStrips {
+    /// The flight's name where the day has several flights, for the messages.
+    pub flight: Option<String>,
+    /// Whether that flight's adjustment estimated heading offsets w0ₛ (which then speak for κ).
+    pub heading_offsets_estimated: bool,
+    pub strips: Vec<StripAttitudeDifference>,
+}
 
 /// One calendar day of one installation, combined from its flights (radians).
 #[derive(Debug, Clone, PartialEq)]
@@ -40,6 +54,8 @@ pub struct CombinedDay {
     pub check_rms_dg_m: Option<[f64; 3]>,
     pub check_rms_integrated_m: Option<[f64; 3]>,
     pub dg_forecast_rms_m: Option<[f64; 3]>,
+    /// Flights with per-strip attitude EO differences, in flight order.
+    pub strip_attitude: Vec<FlightStrips>,
 }
 
 /// Drops duplicates (same day, source and flight id: the later record in input order wins, as a
@@ -111,6 +127,15 @@ fn combine(day: NaiveDate, flights: &[&DayRecord]) -> CombinedDay {
         check_rms_dg_m: pooled(flights.iter().map(|r| r.check_rms_dg_m)),
         check_rms_integrated_m: pooled(flights.iter().map(|r| r.check_rms_integrated_m)),
         dg_forecast_rms_m: pooled(flights.iter().map(|r| r.dg_forecast_rms_m)),
+        strip_attitude: flights
+            .iter()
+            .filter(|r| !r.strip_attitude_differences.is_empty())
+            .map(|r| FlightStrips {
+                flight: several.then(|| flight_name(r)),
+                heading_offsets_estimated: !r.strip_heading_offsets.is_empty(),
+                strips: r.strip_attitude_differences.clone(),
+            })
+            .collect(),
     }
 }
 

@@ -25,6 +25,20 @@ pub struct StripOffset {
     pub sigma_rad: f64,
 }
 
+/// Mean and STD of one strip's GNSS/INS minus control-only attitude differences (the seed
+/// paper's table 3 per strip), radians. Strip-dependent means reveal an attitude jump between
+/// strips even where the adjustment estimated no strip offsets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StripAttitudeDifference {
+    pub strip: String,
+    /// Exposures with an attitude difference.
+    pub n: u32,
+    /// Mean [ω, φ, κ] over the strip's exposures.
+    pub mean_rad: [f64; 3],
+    /// Population STD (divide by n), as the adjustment reports it.
+    pub std_rad: [f64; 3],
+}
+
 /// The global test of the a posteriori variance factor, r·σ0² ~ χ²(r), as the adjustment ran it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Sigma0Check {
@@ -84,6 +98,10 @@ pub struct DayRecord {
     /// Check-point RMS of direct georeferencing with the long-term calibration (table 5),
     /// computed elsewhere and passed in.
     pub dg_forecast_rms_m: Option<[f64; 3]>,
+    /// Per-strip attitude EO differences of a dgcal adjustment, in strip order (empty for
+    /// imports and for records stored before they were kept).
+    #[serde(default)]
+    pub strip_attitude_differences: Vec<StripAttitudeDifference>,
 }
 
 /// A reviewer's decision on a day. Reviews are a history: all are kept, the latest (by `at`,
@@ -171,6 +189,7 @@ impl DayRecord {
                 })
             })
             .collect();
+        let strip_attitude_differences = strip_attitude_differences(result, k);
         let cc = &result.calibration_correlation;
         let mut high_correlations = Vec::new();
         for (i, row) in cc.matrix.iter().enumerate() {
@@ -222,6 +241,38 @@ impl DayRecord {
             check_rms_dg_m: result.check_points.direct_georeferencing.rms_m,
             check_rms_integrated_m: result.check_points.integrated.rms_m,
             dg_forecast_rms_m: None,
+            strip_attitude_differences,
         })
     }
+}
+
+/// The per-strip attitude figures of `result.eo_differences` in radians (`k` converts from the
+/// result's unit). The count is that of the exposures with an attitude difference where the
+/// result lists them (a strip's `n` counts every exposure, also those without attitude).
+fn strip_attitude_differences(result: &AdjustmentResult, k: f64) -> Vec<StripAttitudeDifference> {
+    let eo = &result.eo_differences;
+    if !eo.available {
+        return Vec::new();
+    }
+    eo.strips
+        .iter()
+        .filter_map(|(strip, stats)| {
+            let mean = stats.attitude_mean?;
+            let std = stats.attitude_std?;
+            let listed = eo.exposures.iter().filter(|x| &x.strip == strip);
+            let n = if eo.exposures.is_empty() {
+                stats.n
+            } else {
+                listed.filter(|x| x.attitude.is_some()).count()
+            };
+            let finite = mean.iter().chain(&std).all(|v| v.is_finite());
+            Some(StripAttitudeDifference {
+                strip: strip.clone(),
+                n: u32::try_from(n).ok()?,
+                mean_rad: mean.map(|v| v * k),
+                std_rad: std.map(|v| v * k),
+            })
+            .filter(|_| finite && n > 0)
+        })
+        .collect()
 }

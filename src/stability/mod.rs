@@ -59,8 +59,8 @@ use chrono::NaiveDate;
 pub use change::ChangeStatistics;
 pub use csv::render_csv;
 pub use day::{
-    Correlation, DayRecord, Event, EventKind, Review, Sigma0Check, StripOffset, TestedValue,
-    canonical_parameter,
+    Correlation, DayRecord, Event, EventKind, Review, Sigma0Check, StripAttitudeDifference,
+    StripOffset, TestedValue, canonical_parameter,
 };
 pub use flags::{Flag, FlagKind};
 pub use options::StabilityOptions;
