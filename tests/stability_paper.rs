@@ -830,7 +830,10 @@ fn a_dgcal_adjustment_result_becomes_a_day_record() {
                          "integrated": {"rms_m": null, "points": []}},
         "eo_differences": {"available": true,
             "block": {"n": 14, "position_std_m": [0.197, 0.156, 0.118], "attitude_std": [0.0058, 0.0034, 0.0226]},
-            "strips": {}, "exposures": []},
+            "strips": {
+                "10": {"n": 7, "attitude_mean": [0.0010, -0.0020, 0.0208], "attitude_std": [0.0050, 0.0040, 0.0085]},
+                "11": {"n": 7, "attitude_mean": [-0.0010, 0.0020, -0.0208], "attitude_std": [0.0060, 0.0030, 0.0090]}},
+            "exposures": []},
         "flagged_observations": [], "variance_components": [],
         "reliability": {"control_points": []},
         "exposures": [], "object_points": [],
@@ -850,6 +853,11 @@ fn a_dgcal_adjustment_result_becomes_a_day_record() {
     );
     assert_eq!(record.position_offset[2].unwrap().value, 0.31);
     assert_eq!(record.strip_heading_offsets.len(), 2);
+    let strips = &record.strip_attitude_differences;
+    assert_eq!(strips.len(), 2);
+    assert_eq!((strips[0].strip.as_str(), strips[0].n), ("10", 7));
+    assert!((strips[1].mean_rad[2] - (-0.0208 * GON)).abs() < 1e-15);
+    assert!((strips[1].std_rad[0] - 0.0060 * GON).abs() < 1e-15);
     assert_eq!(record.high_correlations.len(), 1);
     assert_eq!(
         (
@@ -874,6 +882,15 @@ fn a_dgcal_adjustment_result_becomes_a_day_record() {
         kinds.contains(&FlagKind::Sigma0Test) && kinds.contains(&FlagKind::StripAttitudeJump),
         "{kinds:?}"
     );
+    // The κ jump shows in w0ₛ and in the strip means of the EO differences: flagged once, from
+    // the estimated w0ₛ.
+    let jumps: Vec<&str> = feb18
+        .flags
+        .iter()
+        .filter(|f| f.kind == FlagKind::StripAttitudeJump)
+        .map(|f| f.parameter.as_str())
+        .collect();
+    assert_eq!(jumps, ["attitude_offsets.w0"]);
     assert_eq!(
         feb18.unresolved,
         vec!["ebner.b1".to_string(), "offset.c0".into()]
@@ -931,5 +948,269 @@ fn the_report_carries_the_api_v1_keys() {
     assert_eq!(
         v["dg_forecast"][0]["rms_m"],
         serde_json::json!([0.174, 0.091, 0.536])
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Strip-dependent attitude from the strip means of the EO differences (no w0ₛ estimated).
+
+/// Two strips "1" and "2" of `n` exposures with the given mean and STD (gon) of GNSS/INS minus
+/// control-only attitude.
+fn two_strips(
+    mean_1_gon: [f64; 3],
+    mean_2_gon: [f64; 3],
+    std_gon: [f64; 3],
+    n: u32,
+) -> Vec<dgcal::stability::StripAttitudeDifference> {
+    [("1", mean_1_gon), ("2", mean_2_gon)]
+        .into_iter()
+        .map(|(strip, mean)| dgcal::stability::StripAttitudeDifference {
+            strip: strip.into(),
+            n,
+            mean_rad: mean.map(|v| v * GON),
+            std_rad: std_gon.map(|v| v * GON),
+        })
+        .collect()
+}
+
+/// The upper 1 − p quantile of Student's t with ν degrees of freedom (F(1, ν) = t²(ν)).
+fn t_quantile(p: f64, nu: f64) -> f64 {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    StudentsT::new(0.0, 1.0, nu).unwrap().inverse_cdf(1.0 - p)
+}
+
+fn strip_jumps<'a>(report: &'a StabilityReport, d: &str) -> Vec<&'a dgcal::stability::Flag> {
+    day(report, d)
+        .flags
+        .iter()
+        .filter(|f| f.kind == FlagKind::StripAttitudeJump)
+        .collect()
+}
+
+#[test]
+fn strip_means_of_the_eo_differences_reveal_a_kappa_jump() {
+    let std = [0.005, 0.005, 0.0086];
+    let days = with(5, |d| {
+        d.strip_attitude_differences =
+            two_strips([0.001, 0.0, 0.021], [-0.001, 0.0, -0.021], std, 7)
+    });
+    let options = StabilityOptions::default();
+    let report = analyse(&days, &[], &[], &options);
+    let jumps = strip_jumps(&report, "2001-02-21");
+    assert_eq!(jumps.len(), 1, "κ only: {jumps:#?}");
+    let flag = jumps[0];
+    assert_eq!(flag.parameter, "eo_strip_attitude.kappa");
+    // Pooled two-sample t: t² = (Δ / (s_p·√(2/7)))², s_p² = 14·s²/12.
+    let t = 0.042 / ((14.0 * 0.0086f64.powi(2) / 12.0).sqrt() * (2.0f64 / 7.0).sqrt());
+    assert!(
+        (flag.statistic / (t * t) - 1.0).abs() < 1e-9,
+        "{}",
+        flag.statistic
+    );
+    // Two-sided at α, Bonferroni over the three angles: t²₁₋α/6(12).
+    let limit = t_quantile(options.alpha / 6.0, 12.0).powi(2);
+    assert!(
+        (flag.threshold / limit - 1.0).abs() < 1e-6,
+        "{}",
+        flag.threshold
+    );
+    for part in [
+        "heading κ differs by 0.0420 gon",
+        "between strip 1 and strip 2",
+        "14 exposures",
+    ] {
+        assert!(flag.message.contains(part), "{part}: {}", flag.message);
+    }
+    let feb21 = day(&report, "2001-02-21");
+    assert!(
+        feb21.excluded,
+        "a strip jump makes the day's κ untrustworthy"
+    );
+    assert!(!report.recommended.days.contains(&date("2001-02-21")));
+
+    // The other way round: strip 2 is the higher one.
+    let days = with(5, |d| {
+        d.strip_attitude_differences = two_strips([0.0, 0.0, -0.021], [0.0, 0.0, 0.021], std, 7)
+    });
+    let report = analyse(&days, &[], &[], &options);
+    let jumps = strip_jumps(&report, "2001-02-21");
+    assert!(
+        jumps[0].message.contains("between strip 2 and strip 1"),
+        "{}",
+        jumps[0].message
+    );
+
+    // An ω jump is told as such.
+    let days = with(5, |d| {
+        d.strip_attitude_differences = two_strips([0.015, 0.0, 0.0], [-0.015, 0.0, 0.0], std, 7)
+    });
+    let report = analyse(&days, &[], &[], &options);
+    let jumps = strip_jumps(&report, "2001-02-21");
+    assert_eq!(jumps.len(), 1);
+    assert_eq!(jumps[0].parameter, "eo_strip_attitude.omega");
+    assert!(
+        jumps[0]
+            .message
+            .contains("attitude ω differs by 0.0300 gon")
+    );
+}
+
+#[test]
+fn a_noisy_day_without_a_jump_is_not_a_strip_jump() {
+    // Feb 19-like: κ scatters by 0.035 gon within each strip, strip means 0.016 gon apart:
+    // t ≈ 0.8, nowhere near the limit, whatever the day's EO STD says.
+    let days = with(4, |d| {
+        d.strip_attitude_differences = two_strips(
+            [0.0, 0.0, 0.008],
+            [0.0, 0.0, -0.008],
+            [0.005, 0.005, 0.035],
+            7,
+        )
+    });
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    assert!(strip_jumps(&report, "2001-02-19").is_empty());
+    // Too few exposures for a within-strip scatter: no test at all.
+    let days = with(5, |d| {
+        d.strip_attitude_differences =
+            two_strips([0.0, 0.0, 0.03], [0.0, 0.0, -0.03], [0.001; 3], 1)
+    });
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    assert!(strip_jumps(&report, "2001-02-21").is_empty());
+}
+
+#[test]
+fn estimated_heading_offsets_speak_for_kappa_and_flights_are_tested_apart() {
+    use dgcal::stability::StripOffset;
+    let jump = two_strips(
+        [0.0, 0.0, 0.021],
+        [0.0, 0.0, -0.021],
+        [0.005, 0.005, 0.0086],
+        7,
+    );
+    // w0ₛ estimated and insignificant (the adjustment modelled nothing worth flagging): the EO
+    // means are not asked about κ again.
+    let days = with(5, |d| {
+        d.strip_attitude_differences = jump.clone();
+        d.strip_heading_offsets = ["1", "2"]
+            .iter()
+            .map(|s| StripOffset {
+                strip: (*s).into(),
+                w0_rad: 0.0005 * GON,
+                sigma_rad: 0.001 * GON,
+            })
+            .collect();
+    });
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    assert!(strip_jumps(&report, "2001-02-21").is_empty());
+
+    // Two flights on one day: each flight's strips against each other, named by flight. A
+    // clean flight next to the jumping one must not hide or echo the jump.
+    let mut days = with(5, |d| d.strip_attitude_differences = jump.clone());
+    let clean = two_strips(
+        [0.0, 0.0, 0.001],
+        [0.0, 0.0, -0.001],
+        [0.005, 0.005, 0.0086],
+        7,
+    );
+    days.push(DayRecord {
+        flight_id: Some("14b".into()),
+        strip_attitude_differences: clean,
+        ..days[5].clone()
+    });
+    let report = analyse(&days, &[], &[], &StabilityOptions::default());
+    let jumps = strip_jumps(&report, "2001-02-21");
+    assert_eq!(jumps.len(), 1, "{jumps:#?}");
+    assert!(
+        jumps[0].message.contains("of flight 14+15"),
+        "{}",
+        jumps[0].message
+    );
+}
+
+#[test]
+fn records_stored_before_the_strip_figures_still_decode() {
+    let mut value = serde_json::to_value(&paper_days()[0]).unwrap();
+    value
+        .as_object_mut()
+        .unwrap()
+        .remove("strip_attitude_differences")
+        .expect("serialised");
+    let record: DayRecord = serde_json::from_value(value).unwrap();
+    assert!(record.strip_attitude_differences.is_empty());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Simulated paper days through the engine: detection and false-alarm rates.
+
+#[test]
+fn the_simulated_feb_18_jump_is_flagged_and_ordinary_days_only_at_the_rate_alpha() {
+    use dgcal::adjust::adjust;
+    use dgcal::flight::validate_document;
+    use dgcal::simulate::{PAPER_DAYS, PaperOptions, paper_days as simulate};
+    const SEEDS: u64 = 50;
+    let feb18 = date(PAPER_DAYS[3].day);
+    let strict = StabilityOptions::default();
+    let loose = StabilityOptions {
+        alpha: 0.05,
+        ..Default::default()
+    };
+    let (mut detected, mut false_strict, mut false_loose, mut ordinary) = (0, 0, 0, 0);
+    for seed in 0..SEEDS {
+        let records: Vec<DayRecord> = simulate(&PaperOptions::default(), 8, 1000 + seed)
+            .iter()
+            .map(|sim| {
+                let flight = validate_document(&sim.document, &Default::default()).unwrap();
+                let result = adjust(&flight).unwrap();
+                DayRecord::from_adjustment(&result, 0.9).unwrap()
+            })
+            .collect();
+        for (options, false_alarms) in [(&strict, &mut false_strict), (&loose, &mut false_loose)] {
+            let report = analyse(&records, &[], &[], options);
+            for d in &report.days {
+                let eo_jump = d.flags.iter().any(|f| {
+                    f.kind == FlagKind::StripAttitudeJump
+                        && f.parameter.starts_with("eo_strip_attitude.")
+                });
+                if d.day == feb18 {
+                    if options.alpha == strict.alpha {
+                        let kappa = d
+                            .flags
+                            .iter()
+                            .any(|f| f.parameter == "eo_strip_attitude.kappa");
+                        detected += usize::from(kappa);
+                    }
+                } else {
+                    *false_alarms += usize::from(eo_jump);
+                }
+            }
+        }
+        ordinary += 7;
+        // Order does not matter to these flags.
+        let mut reversed = records.clone();
+        reversed.reverse();
+        let a = analyse(&records, &[], &[], &strict);
+        let b = analyse(&reversed, &[], &[], &strict);
+        assert_eq!(
+            serde_json::to_value(&a).unwrap(),
+            serde_json::to_value(&b).unwrap()
+        );
+    }
+    eprintln!(
+        "Feb 18 detected {detected}/{SEEDS}; ordinary days flagged {false_strict}/{ordinary} at \
+         α = {}, {false_loose}/{ordinary} at α = {}",
+        strict.alpha, loose.alpha
+    );
+    assert!(
+        detected >= 49,
+        "Feb 18 detected in {detected} of {SEEDS} seeds"
+    );
+    // α = 0.001: 0.35 expected false days in 350; α = 0.05: 17.5 ± 4.1.
+    assert!(
+        false_strict <= 2,
+        "{false_strict} false alarms at α = 0.001"
+    );
+    assert!(
+        (7..=30).contains(&false_loose),
+        "{false_loose} of {ordinary} ordinary days flagged at α = 0.05"
     );
 }

@@ -4,9 +4,9 @@
 //! cannot matter. The sequential tests (χ², CUSUM) live in `change.rs`.
 
 use serde::Serialize;
-use statrs::distribution::{ChiSquared, ContinuousCDF};
+use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
 
-use super::combine::CombinedDay;
+use super::combine::{CombinedDay, FlightStrips};
 use super::day::canonical_parameter;
 use super::options::StabilityOptions;
 use super::statistics::{median, robust_scale, standard_normal};
@@ -19,7 +19,8 @@ pub enum FlagKind {
     /// EO differences (tables 2, 3) much worse than the installation's typical level or than
     /// the a priori precision.
     GnssInsQuality,
-    /// Heading offsets that differ between strips (gyro scale factor, seed paper Feb 18).
+    /// Attitude (mostly heading) offsets that differ between strips (gyro scale factor, seed
+    /// paper Feb 18): from the estimated w0ₛ or from the strip means of the EO differences.
     StripAttitudeJump,
     /// A boresight angle far from the robust long-term centre.
     BoresightOutlier,
@@ -255,9 +256,31 @@ fn gnss_ins_quality(days: &[CombinedDay], options: &StabilityOptions, flags: &mu
     }
 }
 
+/// Strip-dependent attitude: the estimated heading offsets w0ₛ where the adjustment has them
+/// ([`heading_offset_jump`]), and the strip means of the EO differences for the angles and
+/// flights they do not cover ([`strip_mean_jump`]), so that one jump is flagged once.
+fn strip_attitude_jump(day: &CombinedDay, options: &StabilityOptions, out: &mut Vec<Flag>) {
+    heading_offset_jump(day, options, out);
+    let tests: Vec<(&FlightStrips, usize)> = day
+        .strip_attitude
+        .iter()
+        .flat_map(|f| {
+            let angles = if f.heading_offsets_estimated { 2 } else { 3 };
+            (0..angles).map(move |axis| (f, axis))
+        })
+        .collect();
+    // Bonferroni over the day's angle tests: the day's false-alarm rate stays at α.
+    let alpha = options.alpha / tests.len().max(1) as f64;
+    for (flight, axis) in tests {
+        if let Some(flag) = strip_mean_jump(flight, axis, alpha, options.angle_unit) {
+            out.push(flag);
+        }
+    }
+}
+
 /// Zero-sum heading offsets w0ₛ: any |w0ₛ|/σₛ beyond the two-sided normal quantile (Bonferroni
 /// over the strips) means κ jumps between strips.
-fn strip_attitude_jump(day: &CombinedDay, options: &StabilityOptions, out: &mut Vec<Flag>) {
+fn heading_offset_jump(day: &CombinedDay, options: &StabilityOptions, out: &mut Vec<Flag>) {
     let strips = &day.strip_offsets;
     if strips.len() < 2 {
         return;
@@ -295,6 +318,96 @@ fn strip_attitude_jump(day: &CombinedDay, options: &StabilityOptions, out: &mut 
             lo.strip
         ),
     });
+}
+
+/// One-way analysis of variance of one angle's GNSS/INS minus control-only differences over
+/// the strips of a flight: with strip means x̄ₛ, population STDs sₛ and counts nₛ (N in all,
+/// k strips, x̄ the overall mean),
+/// F = [Σ nₛ (x̄ₛ − x̄)² / (k − 1)] / [Σ nₛ sₛ² / (N − k)] ~ F(k − 1, N − k)
+/// where the strips share one mean; for two strips F = t², the pooled two-sample t. The
+/// within-strip scatter is the day's own per-exposure precision, so a noisy day (Feb 19) is
+/// not mistaken for a jump. Flagged above the F quantile at 1 − `alpha`.
+fn strip_mean_jump(
+    flight: &FlightStrips,
+    axis: usize,
+    alpha: f64,
+    unit: AngleUnit,
+) -> Option<Flag> {
+    let strips = &flight.strips;
+    let k = strips.len();
+    let total: u32 = strips.iter().map(|s| s.n).sum();
+    if k < 2 || total < k as u32 + 2 {
+        return None;
+    }
+    let n_total = f64::from(total);
+    let grand = strips
+        .iter()
+        .map(|s| f64::from(s.n) * s.mean_rad[axis])
+        .sum::<f64>()
+        / n_total;
+    let between: f64 = strips
+        .iter()
+        .map(|s| f64::from(s.n) * (s.mean_rad[axis] - grand).powi(2))
+        .sum();
+    let within: f64 = strips
+        .iter()
+        .map(|s| f64::from(s.n) * s.std_rad[axis].powi(2))
+        .sum();
+    let (df_between, df_within) = ((k - 1) as f64, n_total - k as f64);
+    let pooled = (within / df_within).sqrt();
+    if !(pooled > 0.0 && pooled.is_finite()) {
+        return None;
+    }
+    let statistic = (between / df_between) / (within / df_within);
+    let threshold = FisherSnedecor::new(df_between, df_within)
+        .ok()?
+        .inverse_cdf(1.0 - alpha);
+    if statistic <= threshold {
+        return None;
+    }
+    let hi = strips
+        .iter()
+        .max_by(|a, b| a.mean_rad[axis].total_cmp(&b.mean_rad[axis]))?;
+    let lo = strips
+        .iter()
+        .min_by(|a, b| a.mean_rad[axis].total_cmp(&b.mean_rad[axis]))?;
+    let (what, cause) = if axis == 2 {
+        (
+            "heading κ",
+            "typical of a gyro scale-factor error between opposite flight directions",
+        )
+    } else {
+        (
+            if axis == 0 {
+                "attitude ω"
+            } else {
+                "attitude φ"
+            },
+            "a strip-dependent GNSS/INS attitude error",
+        )
+    };
+    let flight_name = flight
+        .flight
+        .as_ref()
+        .map_or(String::new(), |f| format!(" of flight {f}"));
+    Some(Flag {
+        kind: FlagKind::StripAttitudeJump,
+        parameter: format!("eo_strip_attitude.{}", ANGLES[axis]),
+        statistic,
+        threshold,
+        message: format!(
+            "The GNSS/INS {what} differs by {} between strip {} and strip {}{flight_name} (strip \
+             means of GNSS/INS minus control-only {}; F = {statistic:.1} > {threshold:.1} against \
+             the within-strip scatter {} over {total} exposures): {cause}, so this day's \
+             boresight {} is not trustworthy.",
+            fmt_angle(hi.mean_rad[axis] - lo.mean_rad[axis], unit),
+            hi.strip,
+            lo.strip,
+            ANGLE_SYMBOLS[axis],
+            fmt_angle(pooled, unit),
+            ANGLE_SYMBOLS[axis],
+        ),
+    })
 }
 
 fn sigma0_test(day: &CombinedDay, out: &mut Vec<Flag>) {
