@@ -447,26 +447,52 @@ async fn simulated_paper_days_through_the_queue_give_the_truth_back() {
             );
         }
     }
-    // Feb 19, the paper's worst κ day (table 3: 0.0439 gon), is flagged and left out. Feb 18
-    // (0.0226 gon) is degraded too, but with the typical level as a priori its simulated
-    // κ STD stays below the robust limit: only asserted to be worse than the median day.
+    // Feb 19, the paper's worst κ day (table 3: 0.0439 gon), is flagged for its GNSS/INS
+    // quality. Feb 18's κ jumps between the two opposite strips (the gyro scale-factor error of
+    // the paper's figure 6): the strip means of its EO differences give it away, and its κ
+    // boresight is then untrustworthy. Both days are left out of the recommendation.
     let feb19 = day(&report, "2001-02-19");
-    let kinds = flag_kinds(feb19);
-    assert!(kinds.iter().any(|k| k == "gnss_ins_quality"), "{feb19}");
-    assert_eq!(feb19["excluded"], true, "{feb19}");
-    let mut kappa: Vec<f64> = report_days
-        .iter()
-        .map(|d| d["eo_std_attitude"][2].as_f64().unwrap())
-        .collect();
-    kappa.sort_by(f64::total_cmp);
-    let median = 0.5 * (kappa[3] + kappa[4]);
-    let feb18 = day(&report, "2001-02-18")["eo_std_attitude"][2]
-        .as_f64()
-        .unwrap();
     assert!(
-        feb18 > 1.5 * median,
-        "Feb 18 κ EO STD {feb18} vs median {median}"
+        flag_kinds(feb19).iter().any(|k| k == "gnss_ins_quality"),
+        "{feb19}"
     );
+    let feb18 = day(&report, "2001-02-18");
+    let jump = feb18["flags"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["kind"] == "strip_attitude_jump")
+        .unwrap_or_else(|| panic!("Feb 18 not flagged for the strip jump: {feb18}"));
+    assert_eq!(jump["parameter"], "eo_strip_attitude.kappa", "{jump}");
+    assert!(
+        jump["statistic"].as_f64().unwrap() > jump["threshold"].as_f64().unwrap(),
+        "{jump}"
+    );
+    let message = jump["message"].as_str().unwrap();
+    assert!(
+        message.contains("heading κ differs by") && message.contains("between strip"),
+        "{message}"
+    );
+    for degraded in [feb18, feb19] {
+        assert_eq!(degraded["excluded"], true, "{degraded}");
+    }
+    // The ordinary days carry no GNSS/INS attitude flag. (Positions may be flagged: Jan 31 has
+    // table 2's worst Y, 0.357 m, near the 2 × median floor, and with this seed above it.)
+    for d in report_days {
+        let name = d["day"].as_str().unwrap();
+        if ["2001-02-18", "2001-02-19"].contains(&name) {
+            continue;
+        }
+        let attitude = d["flags"].as_array().unwrap().iter().any(|f| {
+            f["kind"] == "strip_attitude_jump"
+                || (f["kind"] == "gnss_ins_quality"
+                    && f["parameter"]
+                        .as_str()
+                        .unwrap()
+                        .starts_with("eo_std_attitude."))
+        });
+        assert!(!attitude, "{name}: {}", d["flags"]);
+    }
     // The recommendation against the mean truth of the days it rests on.
     let recommended = &report["recommended"];
     let rest_on: Vec<&str> = recommended["days"]
@@ -476,6 +502,10 @@ async fn simulated_paper_days_through_the_queue_give_the_truth_back() {
         .map(|d| d.as_str().unwrap())
         .collect();
     assert!(rest_on.len() >= 4, "{recommended}");
+    assert!(
+        !rest_on.contains(&"2001-02-18") && !rest_on.contains(&"2001-02-19"),
+        "{recommended}"
+    );
     let truths: Vec<[f64; 3]> = days
         .iter()
         .filter(|s| rest_on.contains(&s.document.day.to_string().as_str()))
