@@ -159,10 +159,12 @@ async fn the_paper_tables_imported_through_the_api_reproduce_tables_4_and_the_ex
     // The imported forecast is reported as table 5.
     assert_eq!(report["dg_forecast"].as_array().unwrap().len(), 8);
 
-    // A repeated import changes nothing, byte for byte.
+    // A repeated import changes nothing, byte for byte (once the refresh it asks for is done).
+    server.settled_stability(INSTALLATION).await;
     let (_, _, before) = text(&server, &format!("{base}/stability"), "application/json").await;
     let (status, _) = post_json(&server, &format!("{base}/calibrations"), &paper_import()).await;
     assert_eq!(status, 200);
+    server.settled_stability(INSTALLATION).await;
     let (_, _, after) = text(&server, &format!("{base}/stability"), "application/json").await;
     assert_eq!(
         before, after,
