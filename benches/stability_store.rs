@@ -5,8 +5,10 @@
 //! calendar day each from 2015-01-01, a re-mounting after 2000 days) adjusted by the engine on
 //! all cores, stored through the store's own ingest/claim/complete path into an SQLite file,
 //! the DG forecasts computed by the background refresher's unit of work; then the real server
-//! on that file. Measured: the store read, the in-process report, and HTTP GETs of the report,
-//! its CSV and the series, as a dashboard makes them.
+//! on that file. Measured: the store read; the report and the series without the report cache
+//! (what the first read after a change costs); HTTP GETs of the report, its CSV and the series
+//! as a dashboard makes them (the server's cache answers while nothing changes, after one
+//! query of the installation's stability version).
 //!
 //! `cargo bench --bench stability_store`; `DGCAL_BENCH_DAYS=365` for a quicker run,
 //! `DGCAL_BENCH_DB=FILE` to keep the database.
@@ -96,7 +98,11 @@ async fn seed(store: &Store, n: usize) {
         .map(|job| {
             let result = run_engine(job, &defaults).expect("adjusts");
             let columns = ResultColumns::from_result(&result).expect("columns");
-            (job.id, columns, serde_json::to_string(&result).expect("json"))
+            (
+                job.id,
+                columns,
+                serde_json::to_string(&result).expect("json"),
+            )
         })
         .collect();
     let adjusted = started.elapsed();
@@ -164,9 +170,13 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group(format!("stability_{n}_days"));
     group.sample_size(30);
     group.bench_function("store_read", |b| {
-        b.iter(|| rt.block_on(store.day_records(INSTALLATION)).map(|d| d.len()))
+        b.iter(|| {
+            rt.block_on(store.day_records(INSTALLATION))
+                .map(|d| d.len())
+        })
     });
-    group.bench_function("report_in_process", |b| {
+    // What a cache miss costs (the first read after a change): read, analyse, serialise.
+    group.bench_function("report_uncached", |b| {
         b.iter(|| {
             rt.block_on(async {
                 let inputs = load(&store, INSTALLATION, &defaults)
@@ -178,7 +188,7 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
-    group.bench_function("series_in_process", |b| {
+    group.bench_function("series_uncached", |b| {
         b.iter(|| {
             rt.block_on(async {
                 let inputs = load(&store, INSTALLATION, &defaults)

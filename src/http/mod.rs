@@ -38,7 +38,7 @@ pub use auth::Authenticator;
 pub use error::ApiError;
 
 use crate::flight::FlightDefaults;
-use crate::monitoring::ForecastRefresher;
+use crate::monitoring::{ForecastRefresher, ReportCache};
 use crate::settings::Settings;
 use crate::store::Store;
 
@@ -55,6 +55,8 @@ pub struct AppState {
     pub metrics: PrometheusHandle,
     /// Keeps DG forecasts and issued recommendations current after writes.
     pub forecasts: ForecastRefresher,
+    /// Analysed stability reports, kept while the installation's data stand still.
+    pub reports: ReportCache,
 }
 
 impl AppState {
@@ -66,6 +68,7 @@ impl AppState {
     ) -> Self {
         Self {
             forecasts,
+            reports: ReportCache::default(),
             store,
             defaults: Arc::new(settings.defaults.flight_defaults()),
             auth: Arc::new(Authenticator::new(&settings.auth)),

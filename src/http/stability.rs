@@ -8,6 +8,7 @@
 //! every new result; a report says `dg_forecast_summary.refreshing` until it is done.
 
 use std::collections::HashMap;
+use std::sync::Arc;
 
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Path, Query, State};
@@ -24,7 +25,7 @@ use super::body::{JsonBody, decode};
 use super::error::ApiError;
 use super::installations::valid_name;
 use crate::flight::AngleUnit;
-use crate::monitoring::{self, Inputs};
+use crate::monitoring::{self, Inputs, ReportQuery};
 use crate::stability::{
     DayRecord, Event, EventKind, RecommendationEntry, Review, StabilityOptions, StabilityReport,
     analyse, recommendation_history, recommended_on, render_csv, series,
@@ -388,11 +389,12 @@ fn wants_csv(headers: &HeaderMap) -> bool {
         .is_some_and(|v| v.contains("text/csv"))
 }
 
+/// The report for the query, from the cache while nothing changed.
 async fn report_for(
     state: &AppState,
     installation: &str,
     query: &HashMap<String, String>,
-) -> Result<StabilityReport, ApiError> {
+) -> Result<Arc<StabilityReport>, ApiError> {
     let (from, to) = range(query)?;
     let window = query
         .get("window_days")
@@ -407,11 +409,16 @@ async fn report_for(
                 })
         })
         .transpose()?;
-    let inputs = load(state, installation).await?;
-    let options = inputs.options(from, to, window);
-    let mut report = blocking(move || inputs.report(&options)).await?;
-    report.dg_forecast_summary.refreshing = state.forecasts.is_refreshing(installation);
-    Ok(report)
+    let query = ReportQuery {
+        from,
+        to,
+        window_days: window,
+    };
+    state
+        .reports
+        .report(&state.store, installation, &state.defaults, query)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no installation {installation:?}")))
 }
 
 async fn stability(
@@ -428,6 +435,8 @@ async fn stability(
         let csv = render_csv(&report);
         return Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response());
     }
+    let mut report = StabilityReport::clone(&report);
+    report.dg_forecast_summary.refreshing = state.forecasts.is_refreshing(&installation);
     Ok(Json(report).into_response())
 }
 
@@ -481,7 +490,11 @@ async fn recommendation(
     let Query(query) = query.map_err(|e| ApiError::Unparseable(e.body_text()))?;
     check_query(&query, &["on"])?;
     let on = query_day(&query, "on")?.unwrap_or_else(|| Utc::now().date_naive());
-    let inputs = load(&state, &installation).await?;
+    let (_, inputs) = state
+        .reports
+        .inputs(&state.store, &installation, &state.defaults)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no installation {installation:?}")))?;
     let unit = inputs.unit;
     let history = blocking(move || {
         let options = inputs.options(None, None, None);

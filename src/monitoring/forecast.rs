@@ -204,8 +204,8 @@ impl ForecastRefresher {
                     .into_iter()
                     .map(|(mut row, boresight)| {
                         let document = documents.iter().find(|(id, _)| *id == row.result);
-                        row.record.dg_forecast_rms_m =
-                            document.and_then(|(_, doc)| forecast(row.result, boresight, doc, &defaults));
+                        row.record.dg_forecast_rms_m = document
+                            .and_then(|(_, doc)| forecast(row.result, boresight, doc, &defaults));
                         row.record.dg_forecast_boresight_rad = Some(boresight);
                         row
                     })

@@ -9,10 +9,12 @@
 //!
 //! [`DayRecord`]: crate::stability::DayRecord
 
+mod cache;
 mod forecast;
 
 use chrono::NaiveDate;
 
+pub use cache::{ReportCache, ReportQuery};
 pub use forecast::{ChangeGuard, FORECAST_TOLERANCE_RAD, ForecastRefresher, RefreshOutcome};
 
 use crate::flight::{AngleUnit, FlightDefaults};

@@ -206,4 +206,110 @@ async fn results_from_before_the_day_records_are_filled_in_at_start() {
     assert_eq!(store.backfill_day_records().await.unwrap(), 3);
     assert_eq!(store.backfill_day_records().await.unwrap(), 0);
     assert_eq!(applied(&store).await, before);
+    // Records of another layout are not decoded as this one: rebuilt from their results.
+    sqlx::query("update day_records set format = format + 1")
+        .execute(pool)
+        .await
+        .unwrap();
+    assert!(applied(&store).await.is_empty());
+    assert_eq!(store.backfill_day_records().await.unwrap(), 3);
+    assert_eq!(applied(&store).await, before);
+}
+
+#[tokio::test]
+async fn the_report_cache_follows_every_write_through_the_stability_version() {
+    use super::{ReportCache, ReportQuery};
+    use std::sync::Arc;
+
+    let (store, _dir) = temp_store().await;
+    let days = store_days(&store, 3).await;
+    let defaults = FlightDefaults::default();
+    let cache = ReportCache::default();
+    let all = ReportQuery {
+        from: None,
+        to: None,
+        window_days: None,
+    };
+    let report = |cache: ReportCache, query: ReportQuery| {
+        let store = store.clone();
+        let defaults = defaults.clone();
+        async move {
+            cache
+                .report(&store, INSTALLATION, &defaults, query)
+                .await
+                .unwrap()
+                .unwrap()
+        }
+    };
+    let version = std::cell::Cell::new(store.stability_version(INSTALLATION).await.unwrap());
+    assert!(version.get() > 0, "results move it");
+    let first = report(cache.clone(), all).await;
+    assert!(Arc::ptr_eq(&first, &report(cache.clone(), all).await));
+    let ranged = ReportQuery {
+        from: Some(days[1]),
+        ..all
+    };
+    assert_eq!(report(cache.clone(), ranged).await.days.len(), 2);
+    assert!(Arc::ptr_eq(&first, &report(cache.clone(), all).await));
+
+    let moved = async |what: &str| {
+        let now = store.stability_version(INSTALLATION).await.unwrap();
+        assert!(now > version.get(), "{what} did not move the version");
+        version.set(now);
+    };
+    store
+        .add_review(INSTALLATION, days[0], true, "cloud shadow", "reviewer")
+        .await
+        .unwrap();
+    moved("a review").await;
+    let reviewed = report(cache.clone(), all).await;
+    assert!(!Arc::ptr_eq(&first, &reviewed));
+    assert!(reviewed.days[0].excluded);
+    assert!(reviewed.days[0].review.is_some());
+
+    store
+        .add_event(
+            INSTALLATION,
+            &Event {
+                day: days[2],
+                kind: EventKind::Firmware,
+                note: "INS firmware 2.1".into(),
+                segments: false,
+            },
+        )
+        .await
+        .unwrap();
+    moved("an event").await;
+    assert_eq!(report(cache.clone(), all).await.events.len(), 1);
+
+    let import = crate::stability::DayRecord {
+        installation: INSTALLATION.into(),
+        day: "2001-04-02".parse().unwrap(),
+        source: "archive".into(),
+        boresight_rad: [0.0076, 0.001, -0.002],
+        ..Default::default()
+    };
+    store
+        .import_calibrations(std::slice::from_ref(&import))
+        .await
+        .unwrap();
+    moved("an import").await;
+    // The same import again writes nothing: the cached report stays valid.
+    store.import_calibrations(&[import]).await.unwrap();
+    assert_eq!(
+        store.stability_version(INSTALLATION).await.unwrap(),
+        version.get()
+    );
+    assert_eq!(report(cache.clone(), all).await.days.len(), 4);
+
+    let refresher = ForecastRefresher::new(store.clone(), defaults.clone());
+    refresher.refresh_now(INSTALLATION).await.unwrap();
+    moved("the forecasts").await;
+    assert!(
+        report(cache.clone(), all)
+            .await
+            .days
+            .iter()
+            .any(|d| d.dg_forecast_rms_m.is_some())
+    );
 }

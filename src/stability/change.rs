@@ -17,12 +17,11 @@
 
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
-use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 use super::combine::CombinedDay;
 use super::flags::{ANGLES, Flag, FlagKind, fmt_angle};
 use super::options::StabilityOptions;
-use super::statistics::{Moments3, moving_range_scale};
+use super::statistics::{Distribution, Moments3, moving_range_scale, quantile};
 
 /// The change-test evidence of one day (angles in the report's unit where they are angles).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -62,7 +61,7 @@ pub(crate) fn sequential(
 ) -> Sequential {
     let n = days.len();
     let chi2_threshold =
-        ChiSquared::new(3.0).map_or(f64::INFINITY, |c| c.inverse_cdf(1.0 - options.alpha));
+        quantile(Distribution::ChiSquared(3.0), 1.0 - options.alpha).unwrap_or(f64::INFINITY);
     let mut flags: Vec<Vec<Flag>> = static_flags.to_vec();
     let mut excluded = vec![false; n];
     let mut change = Vec::with_capacity(n);

@@ -4,12 +4,11 @@
 //! cannot matter. The sequential tests (χ², CUSUM) live in `change.rs`.
 
 use serde::Serialize;
-use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
 
 use super::combine::{CombinedDay, FlightStrips};
 use super::day::canonical_parameter;
 use super::options::StabilityOptions;
-use super::statistics::{median, robust_scale, standard_normal};
+use super::statistics::{Distribution, median, normal_quantile, quantile, robust_scale};
 use crate::flight::AngleUnit;
 
 /// What a flag says is wrong with a day.
@@ -162,7 +161,7 @@ fn strongest_partner(day: &CombinedDay, name: &str) -> (String, f64) {
 /// (a robust one-sided z-test on the STDs, with a floor for tight installations); and, where
 /// the a priori precision and degrees of freedom are known, ν·s²/σ²_prior against χ²₁₋α(ν).
 fn gnss_ins_quality(days: &[CombinedDay], options: &StabilityOptions, flags: &mut [Vec<Flag>]) {
-    let z = standard_normal().inverse_cdf(1.0 - options.alpha);
+    let z = normal_quantile(1.0 - options.alpha);
     let unit = options.angle_unit;
     for attitude in [false, true] {
         let get = |d: &CombinedDay| {
@@ -230,10 +229,12 @@ fn gnss_ins_quality(days: &[CombinedDay], options: &StabilityOptions, flags: &mu
                     day.eo_apriori_position_m.or(options.apriori_eo_position_m)
                 };
                 if let (Some(prior), Some(dof)) = (prior, day.eo_dof.filter(|&d| d > 0)) {
-                    let Ok(chi2) = ChiSquared::new(f64::from(dof)) else {
+                    let Some(threshold) = quantile(
+                        Distribution::ChiSquared(f64::from(dof)),
+                        1.0 - options.alpha,
+                    ) else {
                         continue;
                     };
-                    let threshold = chi2.inverse_cdf(1.0 - options.alpha);
                     let statistic = f64::from(dof) * (s / prior[axis]).powi(2);
                     if statistic > threshold {
                         out.push(Flag {
@@ -286,7 +287,7 @@ fn heading_offset_jump(day: &CombinedDay, options: &StabilityOptions, out: &mut 
         return;
     }
     let m = strips.len() as f64;
-    let threshold = standard_normal().inverse_cdf(1.0 - options.alpha / (2.0 * m));
+    let threshold = normal_quantile(1.0 - options.alpha / (2.0 * m));
     let worst = strips
         .iter()
         .filter(|s| s.sigma_rad > 0.0)
@@ -359,9 +360,10 @@ fn strip_mean_jump(
         return None;
     }
     let statistic = (between / df_between) / (within / df_within);
-    let threshold = FisherSnedecor::new(df_between, df_within)
-        .ok()?
-        .inverse_cdf(1.0 - alpha);
+    let threshold = quantile(
+        Distribution::FisherSnedecor(df_between, df_within),
+        1.0 - alpha,
+    )?;
     if statistic <= threshold {
         return None;
     }
@@ -437,7 +439,7 @@ fn boresight_outliers(
     options: &StabilityOptions,
     flags: &mut [Vec<Flag>],
 ) {
-    let threshold = standard_normal().inverse_cdf(1.0 - options.alpha / 2.0);
+    let threshold = normal_quantile(1.0 - options.alpha / 2.0);
     for axis in 0..3 {
         let values: Vec<f64> = members
             .iter()
@@ -489,7 +491,7 @@ fn position_offsets(
     options: &StabilityOptions,
     flags: &mut [Vec<Flag>],
 ) {
-    let threshold = standard_normal().inverse_cdf(1.0 - options.alpha / 2.0);
+    let threshold = normal_quantile(1.0 - options.alpha / 2.0);
     for (axis, name) in ["a0", "b0", "c0"].iter().enumerate() {
         let parameter = format!("offset.{name}");
         let usable = |i: usize| !unresolved[i].contains(&parameter);

@@ -3,7 +3,7 @@
 
 use chrono::NaiveDate;
 use serde::Serialize;
-use statrs::distribution::{ContinuousCDF, Normal};
+use statrs::distribution::Normal;
 
 /// Arithmetic mean; `None` for no values.
 pub fn mean(xs: &[f64]) -> Option<f64> {
@@ -33,13 +33,19 @@ pub fn median(xs: &[f64]) -> Option<f64> {
     if xs.is_empty() {
         return None;
     }
+    // Selection, not a sort: O(n), and ten years of days take many medians.
     let mut v = xs.to_vec();
-    v.sort_by(f64::total_cmp);
     let n = v.len();
+    let (below, &mut upper, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
     Some(if n % 2 == 1 {
-        v[n / 2]
+        upper
     } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
+        let lower = below
+            .iter()
+            .copied()
+            .max_by(f64::total_cmp)
+            .unwrap_or(upper);
+        0.5 * (lower + upper)
     })
 }
 
@@ -52,7 +58,7 @@ pub fn mad(xs: &[f64]) -> Option<f64> {
 
 /// 1 / Φ⁻¹(3/4): the factor that makes the MAD of normal data an estimate of σ (≈ 1.4826).
 pub fn mad_to_sigma() -> f64 {
-    1.0 / standard_normal().inverse_cdf(0.75)
+    1.0 / normal_quantile(0.75)
 }
 
 /// Robust scale 1.4826 · MAD.
@@ -88,6 +94,55 @@ pub fn tidy(x: f64) -> f64 {
 
 pub(crate) fn standard_normal() -> Normal {
     Normal::standard()
+}
+
+/// A test distribution whose quantiles the flags need.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Distribution {
+    StandardNormal,
+    ChiSquared(f64),
+    FisherSnedecor(f64, f64),
+}
+
+thread_local! {
+    static QUANTILES: std::cell::RefCell<std::collections::HashMap<[u64; 4], f64>> =
+        std::cell::RefCell::default();
+}
+
+/// The `p` quantile of `distribution`, memoised per thread: statrs finds χ² and F quantiles by
+/// iteration (tens of µs each), and ten years of days ask for the same few thousand times.
+/// `None` for invalid parameters.
+pub(crate) fn quantile(distribution: Distribution, p: f64) -> Option<f64> {
+    use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
+    let key = match distribution {
+        Distribution::StandardNormal => [0, p.to_bits(), 0, 0],
+        Distribution::ChiSquared(k) => [1, p.to_bits(), k.to_bits(), 0],
+        Distribution::FisherSnedecor(a, b) => [2, p.to_bits(), a.to_bits(), b.to_bits()],
+    };
+    if let Some(q) = QUANTILES.with(|m| m.borrow().get(&key).copied()) {
+        return Some(q);
+    }
+    let q = match distribution {
+        Distribution::StandardNormal => Some(standard_normal().inverse_cdf(p)),
+        Distribution::ChiSquared(k) => ChiSquared::new(k).ok().map(|c| c.inverse_cdf(p)),
+        Distribution::FisherSnedecor(a, b) => {
+            FisherSnedecor::new(a, b).ok().map(|f| f.inverse_cdf(p))
+        }
+    }?;
+    QUANTILES.with(|m| {
+        let mut m = m.borrow_mut();
+        // Bounded: parameters come from degrees of freedom, but guard against any input.
+        if m.len() > 4096 {
+            m.clear();
+        }
+        m.insert(key, q);
+    });
+    Some(q)
+}
+
+/// Φ⁻¹(p), memoised.
+pub(crate) fn normal_quantile(p: f64) -> f64 {
+    quantile(Distribution::StandardNormal, p).unwrap_or(f64::NAN)
 }
 
 /// Running first and second moments of three angles with removal, shifted by a reference value
@@ -243,6 +298,9 @@ mod tests {
     fn median_and_mad_resist_an_outlier() {
         let xs = [1.0, 2.0, 3.0, 4.0, 1000.0];
         assert_eq!(median(&xs), Some(3.0));
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), Some(2.5));
+        assert_eq!(median(&[2.0]), Some(2.0));
+        assert_eq!(median(&[]), None);
         assert_eq!(mad(&xs), Some(1.0));
         assert!((mad_to_sigma() - 1.482_602_218_505_602).abs() < 1e-9);
     }

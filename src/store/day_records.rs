@@ -1,6 +1,7 @@
 //! The stability view of stored results: one [`DayRecord`] per result, written with it (see
-//! `results.rs`), carrying the cached DG forecast with the calibration it applied (migration
-//! 0003). A report reads these instead of whole results and documents.
+//! `results.rs`), carrying the cached DG forecast with the calibration it applied, and the
+//! installation's stability version (migration 0003). A report reads these instead of whole
+//! results and documents: 3650 days are a few hundred bytes each, decoded in microseconds.
 
 use sqlx::Row;
 
@@ -17,35 +18,37 @@ pub struct StoredDayRecord {
     pub record: DayRecord,
 }
 
-/// The `day_records.record` text of a result: its [`DayRecord`] as JSON, or JSON `null` where
-/// the boresight was held.
-pub fn day_record_json(result: &AdjustmentResult) -> Result<String, StoreError> {
+/// The layout of `day_records.record`: postcard is not self-describing, so any change to
+/// [`DayRecord`] or the types inside it must bump this (a test pins the field list); rows of
+/// another format are rebuilt from their results at start-up.
+pub const DAY_RECORD_FORMAT: i64 = 1;
+
+/// The [`DayRecord`] of a result as stored, `None` where the boresight was held.
+pub fn encode_day_record(result: &AdjustmentResult) -> Result<Option<Vec<u8>>, StoreError> {
     let limit = StabilityOptions::default().correlation_limit;
-    serde_json::to_string(&DayRecord::from_adjustment(result, limit))
-        .map_err(|e| StoreError::corrupt("day record", e))
+    DayRecord::from_adjustment(result, limit)
+        .map(|r| encode(&r))
+        .transpose()
+}
+
+fn encode(record: &DayRecord) -> Result<Vec<u8>, StoreError> {
+    postcard::to_stdvec(record).map_err(|e| StoreError::corrupt("day record", e))
+}
+
+fn decode(bytes: &[u8]) -> Result<DayRecord, StoreError> {
+    postcard::from_bytes(bytes).map_err(|e| StoreError::corrupt("day record", e))
 }
 
 impl Store {
     /// The records of the latest result of every flight of the installation that has a
-    /// boresight to monitor, in ingestion order: the report's read. SQLite joins them into one
-    /// JSON array, decoded at once (a row per day through the driver costs several times more).
+    /// boresight to monitor, in ingestion order: the report's read.
     pub async fn day_records(&self, installation: &str) -> Result<Vec<DayRecord>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let text: Option<String> = sqlx::query_scalar(
-            "select '[' || group_concat(k.record, ',' order by f.id) || ']'
-             from flights f
-             join day_records k on k.result = (select max(id) from results where flight = f.id)
-             where f.installation = ? and k.record <> 'null'",
-        )
-        .bind(installation)
-        .fetch_one(pool)
-        .await?;
-        match text {
-            Some(text) => {
-                serde_json::from_str(&text).map_err(|e| StoreError::corrupt("day records", e))
-            }
-            None => Ok(Vec::new()),
-        }
+        Ok(self
+            .day_record_rows(installation)
+            .await?
+            .into_iter()
+            .map(|row| row.record)
+            .collect())
     }
 
     /// The same records with their result ids (the forecast refresher's read).
@@ -54,23 +57,37 @@ impl Store {
         installation: &str,
     ) -> Result<Vec<StoredDayRecord>, StoreError> {
         let Backend::Sqlite(pool) = &self.backend;
-        let rows: Vec<(i64, String)> = sqlx::query_as(
+        let rows: Vec<(i64, Vec<u8>)> = sqlx::query_as(
             "select k.result, k.record
              from flights f
              join day_records k on k.result = (select max(id) from results where flight = f.id)
-             where f.installation = ? and k.record <> 'null'
+             where f.installation = ? and k.record is not null and k.format = ?
              order by f.id",
         )
         .bind(installation)
+        .bind(DAY_RECORD_FORMAT)
         .fetch_all(pool)
         .await?;
         rows.into_iter()
-            .map(|(result, text)| {
-                let record =
-                    serde_json::from_str(&text).map_err(|e| StoreError::corrupt("day record", e))?;
-                Ok(StoredDayRecord { result, record })
+            .map(|(result, bytes)| {
+                Ok(StoredDayRecord {
+                    result,
+                    record: decode(&bytes)?,
+                })
             })
             .collect()
+    }
+
+    /// The version of everything the installation's stability report depends on (moved by
+    /// triggers on every write, migration 0003); 0 before the first.
+    pub async fn stability_version(&self, installation: &str) -> Result<i64, StoreError> {
+        let Backend::Sqlite(pool) = &self.backend;
+        let version: Option<i64> =
+            sqlx::query_scalar("select version from stability_versions where installation = ?")
+                .bind(installation)
+                .fetch_optional(pool)
+                .await?;
+        Ok(version.unwrap_or(0))
     }
 
     /// The posted documents the given results were computed from, as `(result, document)`.
@@ -104,10 +121,9 @@ impl Store {
         let Backend::Sqlite(pool) = &self.backend;
         let mut tx = pool.begin_with(BEGIN_WRITE).await?;
         for row in rows {
-            let json = serde_json::to_string(&row.record)
-                .map_err(|e| StoreError::corrupt("day record", e))?;
-            sqlx::query("update day_records set record = ? where result = ?")
-                .bind(json)
+            sqlx::query("update day_records set record = ?, format = ? where result = ?")
+                .bind(encode(&row.record)?)
+                .bind(DAY_RECORD_FORMAT)
                 .bind(row.result)
                 .execute(&mut *tx)
                 .await?;
@@ -116,10 +132,16 @@ impl Store {
         Ok(())
     }
 
-    /// Writes the day record of every result that predates migration 0003. Returns the number
-    /// of rows filled; a result that no longer decodes gets JSON `null` and a warning.
+    /// Writes the day record of every result that has none in the current format (results
+    /// from before migration 0003, or records of an older [`DAY_RECORD_FORMAT`]: their cached
+    /// forecasts go with them, the refresher computes them again). Returns the rows written; a
+    /// result that no longer decodes gets a null record and a warning.
     pub async fn backfill_day_records(&self) -> Result<usize, StoreError> {
         let Backend::Sqlite(pool) = &self.backend;
+        sqlx::query("delete from day_records where format <> ?")
+            .bind(DAY_RECORD_FORMAT)
+            .execute(pool)
+            .await?;
         let mut filled = 0;
         loop {
             let rows: Vec<(i64, String)> = sqlx::query_as(
@@ -133,21 +155,79 @@ impl Store {
             }
             let mut tx = pool.begin_with(BEGIN_WRITE).await?;
             for (id, text) in &rows {
-                let json = match serde_json::from_str::<AdjustmentResult>(text) {
-                    Ok(result) => day_record_json(&result)?,
+                let record = match serde_json::from_str::<AdjustmentResult>(text) {
+                    Ok(result) => encode_day_record(&result)?,
                     Err(e) => {
                         tracing::warn!(result = id, error = %e, "stored result does not decode; no day record");
-                        "null".to_string()
+                        None
                     }
                 };
-                sqlx::query("insert into day_records (result, record) values (?, ?)")
+                sqlx::query("insert into day_records (result, format, record) values (?, ?, ?)")
                     .bind(id)
-                    .bind(json)
+                    .bind(DAY_RECORD_FORMAT)
+                    .bind(record)
                     .execute(&mut *tx)
                     .await?;
             }
             tx.commit().await?;
             filled += rows.len();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every field of a [`DayRecord`], nested ones included, set.
+    fn full_record() -> serde_json::Value {
+        serde_json::json!({
+            "installation": "rmk-top30", "day": "2001-02-18", "flight_id": "10+11",
+            "source": "dgcal", "angle_unit": "gon",
+            "boresight_rad": [0.0076, 0.00097, -0.0022],
+            "boresight_sigma_rad": [3e-5, 3e-5, 2.6e-5],
+            "boresight_covariance_rad2": [[9e-10, 1e-11, 0.0], [1e-11, 9e-10, 0.0], [0.0, 0.0, 7e-10]],
+            "eo_std_position_m": [0.197, 0.156, 0.118],
+            "eo_std_attitude_rad": [9.1e-5, 5.3e-5, 3.5e-4],
+            "eo_dof": 13,
+            "eo_apriori_position_m": [0.1, 0.1, 0.1],
+            "eo_apriori_attitude_rad": [7.8e-5, 7.8e-5, 7.8e-5],
+            "strip_heading_offsets": [{"strip": "1", "w0_rad": 3.3e-4, "sigma_rad": 4e-5}],
+            "sigma0": {"sigma0": 1.2, "passed": false, "statistic": 302.8, "threshold": 252.0},
+            "position_offset": [{"value": 0.1, "sigma": 0.05, "significant": true}, null,
+                                {"value": 0.14, "sigma": 0.035, "significant": true}],
+            "high_correlations": [{"a": "brown.dc", "b": "offset.c0", "rho": 0.97}],
+            "check_rms_dg_m": [0.07, 0.17, 0.36],
+            "check_rms_integrated_m": [0.02, 0.03, 0.05],
+            "dg_forecast_rms_m": [0.08, 0.17, 0.37],
+            "dg_forecast_boresight_rad": [0.0076, 0.00098, -0.0020],
+            "strip_attitude_differences": [
+                {"strip": "1", "n": 7, "mean_rad": [1e-5, -2e-5, 3.3e-4], "std_rad": [9e-5, 5e-5, 1.4e-4]}
+            ]
+        })
+    }
+
+    #[test]
+    fn the_stored_layout_is_pinned_to_its_format_number() {
+        let json = full_record();
+        let record: DayRecord = serde_json::from_value(json.clone()).unwrap();
+        // A field added to or removed from DayRecord (or a type inside it) shows here: the
+        // postcard layout changed, so bump DAY_RECORD_FORMAT and update this fixture.
+        assert_eq!(
+            serde_json::to_value(&record).unwrap(),
+            json,
+            "DayRecord changed: bump DAY_RECORD_FORMAT (now {DAY_RECORD_FORMAT})"
+        );
+        assert_eq!(DAY_RECORD_FORMAT, 1);
+        let bytes = encode(&record).unwrap();
+        assert_eq!(decode(&bytes).unwrap(), record);
+        assert!(bytes.len() < 600, "{} bytes", bytes.len());
+    }
+
+    #[test]
+    fn a_foreign_layout_is_an_error_not_a_wrong_record() {
+        let record: DayRecord = serde_json::from_value(full_record()).unwrap();
+        let bytes = encode(&record).unwrap();
+        assert!(decode(&bytes[..bytes.len() / 2]).is_err());
     }
 }

@@ -23,7 +23,7 @@ use std::time::Duration;
 use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
-pub use day_records::{StoredDayRecord, day_record_json};
+pub use day_records::{DAY_RECORD_FORMAT, StoredDayRecord, encode_day_record};
 pub use flights::{FlightSummary, IngestOutcome, NewFlight, StoredFlight};
 pub use installations::{Installation, InstallationSettings, PriorSettings};
 pub use jobs::{ClaimedJob, JobId, JobState, JobView, QueueCounts};

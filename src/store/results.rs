@@ -28,8 +28,8 @@ pub struct ResultColumns {
     pub dg_rms_m: Option<[f64; 3]>,
     pub integrated_rms_m: Option<[f64; 3]>,
     pub flagged_observations: i64,
-    /// The stability analysis's record of the result (`day_records.rs`).
-    pub day_record: String,
+    /// The stability analysis's record of the result (`day_records.rs`), encoded.
+    pub day_record: Option<Vec<u8>>,
 }
 
 fn angle_unit(name: &str) -> Result<AngleUnit, StoreError> {
@@ -76,7 +76,7 @@ impl ResultColumns {
             dg_rms_m: r.check_points.direct_georeferencing.rms_m,
             integrated_rms_m: r.check_points.integrated.rms_m,
             flagged_observations: i64::try_from(r.flagged_observations.len()).unwrap_or(i64::MAX),
-            day_record: super::day_records::day_record_json(r)?,
+            day_record: super::day_records::encode_day_record(r)?,
         })
     }
 }
@@ -189,8 +189,9 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?;
         let result: i64 = row.try_get("id")?;
-        sqlx::query("insert into day_records (result, record) values (?, ?)")
+        sqlx::query("insert into day_records (result, format, record) values (?, ?, ?)")
             .bind(result)
+            .bind(super::day_records::DAY_RECORD_FORMAT)
             .bind(&columns.day_record)
             .execute(&mut *tx)
             .await?;
