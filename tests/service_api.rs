@@ -431,6 +431,20 @@ async fn operations_endpoints() {
         "{openapi}"
     );
     assert!(openapi["paths"]["/v1/jobs/{job}"]["get"].is_object());
+    for (path, method) in [
+        ("/v1/installations/{installation}/stability", "get"),
+        ("/v1/installations/{installation}/series", "get"),
+        ("/v1/installations/{installation}/calibrations", "post"),
+        ("/v1/installations/{installation}/days/{day}/review", "put"),
+        ("/v1/installations/{installation}/events", "post"),
+        ("/v1/installations/{installation}/events", "get"),
+        ("/v1/installations/{installation}/recommendation", "get"),
+    ] {
+        assert!(
+            openapi["paths"][path][method].is_object(),
+            "{method} {path} missing from /openapi.json"
+        );
+    }
     let (status, body) = server.get("/no/such/thing", None).await;
     assert_problem(status, &body, 404, None);
     let response = server

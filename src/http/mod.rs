@@ -87,6 +87,9 @@ impl AppState {
         jobs::get_job,
         installations::put_installation, installations::get_installation, installations::list_installations,
         ops::healthz, ops::readyz, ops::metrics_text, ops::openapi,
+        stability::import_calibrations, stability::put_review, stability::post_event,
+        stability::list_events, stability::stability, stability::get_series,
+        stability::recommendation,
     ),
     components(schemas(
         flights::Accepted, flights::RerunRequest, jobs::JobStatus,

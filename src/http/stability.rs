@@ -164,7 +164,7 @@ struct ImportDay {
 }
 
 #[derive(Debug, Serialize)]
-struct Imported {
+pub struct Imported {
     installation: String,
     source: String,
     imported: usize,
@@ -257,7 +257,15 @@ fn import_records(installation: &str, body: ImportBody) -> Result<Vec<DayRecord>
     Ok(records)
 }
 
-async fn import_calibrations(
+/// Imports per-day calibrations computed by other software (monitored like dgcal's own days).
+#[utoipa::path(post, path = "/v1/installations/{installation}/calibrations", tag = "stability",
+    params(("installation" = String, Path, description = "installation name")),
+    request_body(content = Object, content_type = "application/json",
+        description = "{angle_unit, source, days: [{day, flight_id?, boresight, boresight_sigma?, \
+            eo_std_position_m?, eo_std_attitude?, check_rms_m?, dg_forecast_rms_m?}]}"),
+    responses((status = 200, description = "imported (a repeat changes nothing)"),
+        (status = 422, description = "invalid, with a JSON pointer")))]
+pub async fn import_calibrations(
     State(state): State<AppState>,
     Path(installation): Path<String>,
     _auth: Authorized<Ingest>,
@@ -299,7 +307,13 @@ fn reviewer(principal: &Principal) -> String {
     }
 }
 
-async fn put_review(
+/// A reviewer excludes or accepts a day, with a reason; earlier reviews are kept.
+#[utoipa::path(put, path = "/v1/installations/{installation}/days/{day}/review", tag = "stability",
+    params(("installation" = String, Path), ("day" = String, Path, description = "YYYY-MM-DD")),
+    request_body(content = Object, content_type = "application/json", description = "{excluded, reason}"),
+    responses((status = 200, description = "the review as kept"), (status = 404, description = "no such day"),
+        (status = 422, description = "invalid, with a JSON pointer")))]
+pub async fn put_review(
     State(state): State<AppState>,
     Path((installation, day)): Path<(String, String)>,
     auth: Authorized<Admin>,
@@ -343,7 +357,14 @@ struct EventBody {
     segments: bool,
 }
 
-async fn post_event(
+/// Records a maintenance event; `segments: true` starts a new calibration segment on its day.
+#[utoipa::path(post, path = "/v1/installations/{installation}/events", tag = "stability",
+    params(("installation" = String, Path)),
+    request_body(content = Object, content_type = "application/json",
+        description = "{day, kind: remount|lens_exchange|hard_landing|firmware|processing_change|other, note, segments?}"),
+    responses((status = 201, description = "recorded"), (status = 404, description = "no such installation"),
+        (status = 422, description = "invalid, with a JSON pointer")))]
+pub async fn post_event(
     State(state): State<AppState>,
     Path(installation): Path<String>,
     _auth: Authorized<Admin>,
@@ -370,7 +391,11 @@ async fn post_event(
     Ok((StatusCode::CREATED, Json(stored)))
 }
 
-async fn list_events(
+/// The installation's maintenance events.
+#[utoipa::path(get, path = "/v1/installations/{installation}/events", tag = "stability",
+    params(("installation" = String, Path)),
+    responses((status = 200, description = "events, oldest first"), (status = 404, description = "no such installation")))]
+pub async fn list_events(
     State(state): State<AppState>,
     Path(installation): Path<String>,
     _auth: Authorized<Read>,
@@ -421,7 +446,15 @@ async fn report_for(
         .ok_or_else(|| ApiError::NotFound(format!("no installation {installation:?}")))
 }
 
-async fn stability(
+/// The long-term stability report (seed paper section 4: tables 2–5, figure 7), JSON or CSV.
+#[utoipa::path(get, path = "/v1/installations/{installation}/stability", tag = "stability",
+    params(("installation" = String, Path),
+        ("from" = Option<String>, Query, description = "first day, YYYY-MM-DD"),
+        ("to" = Option<String>, Query, description = "last day, YYYY-MM-DD"),
+        ("window_days" = Option<u32>, Query, description = "rolling window, 1–3660 days")),
+    responses((status = 200, description = "the report (api-v1 \"Stability\"); text/csv with Accept: text/csv"),
+        (status = 400, description = "bad query"), (status = 404, description = "no such installation")))]
+pub async fn stability(
     State(state): State<AppState>,
     Path(installation): Path<String>,
     _auth: Authorized<Read>,
@@ -440,7 +473,14 @@ async fn stability(
     Ok(Json(report).into_response())
 }
 
-async fn get_series(
+/// One parameter as flat rows sorted by time (RFC 3339), for dashboards (Grafana Infinity).
+#[utoipa::path(get, path = "/v1/installations/{installation}/series", tag = "stability",
+    params(("installation" = String, Path),
+        ("parameter" = String, Query, description = "e.g. boresight.kappa, eo_std_attitude.kappa, dg_forecast.z"),
+        ("from" = Option<String>, Query), ("to" = Option<String>, Query), ("window_days" = Option<u32>, Query)),
+    responses((status = 200, description = "rows"), (status = 400, description = "unknown parameter or bad query"),
+        (status = 404, description = "no such installation")))]
+pub async fn get_series(
     State(state): State<AppState>,
     Path(installation): Path<String>,
     _auth: Authorized<Read>,
@@ -471,7 +511,7 @@ async fn get_series(
 }
 
 #[derive(Debug, Serialize)]
-struct RecommendationAnswer {
+pub struct RecommendationAnswer {
     installation: String,
     on: NaiveDate,
     angle_unit: String,
@@ -481,7 +521,11 @@ struct RecommendationAnswer {
     issued: Option<IssuedRecommendation>,
 }
 
-async fn recommendation(
+/// The calibration recommended on a date: as judged today, and as the service issued it then.
+#[utoipa::path(get, path = "/v1/installations/{installation}/recommendation", tag = "stability",
+    params(("installation" = String, Path), ("on" = Option<String>, Query, description = "YYYY-MM-DD, default today")),
+    responses((status = 200, description = "recommended and issued"), (status = 404, description = "no such installation")))]
+pub async fn recommendation(
     State(state): State<AppState>,
     Path(installation): Path<String>,
     _auth: Authorized<Read>,
