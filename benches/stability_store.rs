@@ -176,30 +176,25 @@ fn bench(c: &mut Criterion) {
         })
     });
     // What a cache miss costs (the first read after a change): read, analyse, serialise.
-    group.bench_function("report_uncached", |b| {
-        b.iter(|| {
-            rt.block_on(async {
-                let inputs = load(&store, INSTALLATION, &defaults)
-                    .await
-                    .expect("read")
-                    .expect("installation");
-                let report = inputs.report(&inputs.options(None, None, None));
-                serde_json::to_vec(black_box(&report)).map(|v| v.len())
-            })
+    let uncached = |series_of: Option<&'static str>| {
+        rt.block_on(async {
+            let inputs = load(&store, INSTALLATION, &defaults)
+                .await
+                .expect("read")
+                .expect("installation");
+            let report = inputs.report(&inputs.options(None, None, None));
+            match series_of {
+                None => serde_json::to_vec(black_box(&report)),
+                Some(parameter) => {
+                    serde_json::to_vec(&series(&report, parameter).expect("parameter"))
+                }
+            }
+            .map(|v| v.len())
         })
-    });
+    };
+    group.bench_function("report_uncached", |b| b.iter(|| uncached(None)));
     group.bench_function("series_uncached", |b| {
-        b.iter(|| {
-            rt.block_on(async {
-                let inputs = load(&store, INSTALLATION, &defaults)
-                    .await
-                    .expect("read")
-                    .expect("installation");
-                let report = inputs.report(&inputs.options(None, None, None));
-                let rows = series(&report, "boresight.kappa").expect("parameter");
-                serde_json::to_vec(black_box(&rows)).map(|v| v.len())
-            })
-        })
+        b.iter(|| uncached(Some("boresight.kappa")))
     });
 
     let shutdown = CancellationToken::new();
