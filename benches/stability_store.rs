@@ -123,7 +123,7 @@ async fn seed(store: &Store, n: usize) {
         )
         .await
         .expect("event");
-    let refresher = ForecastRefresher::new(store.clone(), defaults);
+    let refresher = ForecastRefresher::new(store.clone(), defaults, Default::default());
     let before = Instant::now();
     let outcome = refresher.refresh_now(INSTALLATION).await.expect("refresh");
     let refreshed = before.elapsed();

@@ -8,7 +8,7 @@ use tokio::net::TcpListener;
 use tokio_util::sync::CancellationToken;
 
 use crate::http::{AppState, app};
-use crate::monitoring::ForecastRefresher;
+use crate::monitoring::{ForecastRefresher, ReportCache};
 use crate::queue::{PoolOptions, WorkerPool};
 use crate::settings::Settings;
 use crate::store::Store;
@@ -20,6 +20,7 @@ pub struct Application {
     store: Store,
     pool: WorkerPool,
     forecasts: ForecastRefresher,
+    reports: ReportCache,
     settings: Settings,
 }
 
@@ -42,7 +43,12 @@ impl Application {
                 "stability records of earlier results filled in"
             );
         }
-        let forecasts = ForecastRefresher::new(store.clone(), settings.defaults.flight_defaults());
+        let reports = ReportCache::default();
+        let forecasts = ForecastRefresher::new(
+            store.clone(),
+            settings.defaults.flight_defaults(),
+            reports.clone(),
+        );
         // Forecasts of a database written by an earlier version, or left half-done by a crash.
         for installation in store.list_installations().await? {
             forecasts.request(&installation.name);
@@ -66,6 +72,7 @@ impl Application {
             store,
             pool,
             forecasts,
+            reports,
             settings,
         })
     }
@@ -91,6 +98,7 @@ impl Application {
             self.settings.clone(),
             self.pool.waker(),
             self.forecasts.clone(),
+            self.reports.clone(),
         );
         let refresher = tokio::spawn(self.forecasts.clone().run(shutdown.clone()));
         let workers = if self.settings.start_workers {

@@ -65,10 +65,11 @@ impl AppState {
         settings: Settings,
         wake: Arc<Notify>,
         forecasts: ForecastRefresher,
+        reports: ReportCache,
     ) -> Self {
         Self {
             forecasts,
-            reports: ReportCache::default(),
+            reports,
             store,
             defaults: Arc::new(settings.defaults.flight_defaults()),
             auth: Arc::new(Authenticator::new(&settings.auth)),

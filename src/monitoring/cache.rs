@@ -19,8 +19,8 @@ const INSTALLATIONS: usize = 32;
 /// Reports (distinct `from`/`to`/`window_days`) kept per installation.
 const REPORTS: usize = 8;
 
-/// The query a report answers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// The query a report answers; the default is the whole history with the default window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub struct ReportQuery {
     pub from: Option<NaiveDate>,
     pub to: Option<NaiveDate>,
@@ -139,5 +139,14 @@ impl ReportCache {
             entry.reports.push((query, report.clone()));
         }
         Ok(Some(report))
+    }
+
+    /// Whether a report for `query` of this version is held.
+    #[cfg(test)]
+    pub(crate) fn holds(&self, installation: &str, version: i64, query: ReportQuery) -> bool {
+        self.lock()
+            .by_installation
+            .get(installation)
+            .is_some_and(|e| e.version == version && e.reports.iter().any(|(q, _)| *q == query))
     }
 }

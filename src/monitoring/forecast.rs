@@ -14,7 +14,7 @@ use tokio::sync::Notify;
 use tokio_util::sync::CancellationToken;
 use tracing::Instrument;
 
-use super::load;
+use super::{ReportCache, ReportQuery, load};
 use crate::adjust::{Calibration, PointSelection, direct_georeferencing};
 use crate::flight::{FlightDefaults, parse_flight};
 use crate::stability::forecast_calibrations;
@@ -42,6 +42,9 @@ struct State {
 struct Inner {
     store: Store,
     defaults: FlightDefaults,
+    /// Warmed with the whole-history report after each refresh, so that the first dashboard
+    /// read after a change does not pay for the analysis.
+    reports: ReportCache,
     state: Mutex<State>,
     wake: Notify,
 }
@@ -85,12 +88,13 @@ pub struct RefreshOutcome {
 
 impl ForecastRefresher {
     /// `defaults`: the service's fallback sigmas (documents are parsed with the installation's
-    /// settings over them, as the worker does).
-    pub fn new(store: Store, defaults: FlightDefaults) -> Self {
+    /// settings over them, as the worker does); `reports`: the cache the API reads through.
+    pub fn new(store: Store, defaults: FlightDefaults, reports: ReportCache) -> Self {
         Self {
             inner: Arc::new(Inner {
                 store,
                 defaults,
+                reports,
                 state: Mutex::default(),
                 wake: Notify::new(),
             }),
@@ -146,9 +150,27 @@ impl ForecastRefresher {
             };
             let span = tracing::info_span!("dg_forecast_refresh", installation = %installation);
             let started = Instant::now();
+            let work = async {
+                let outcome = self.refresh_now(&installation).await;
+                if outcome.is_ok()
+                    && let Err(e) = self
+                        .inner
+                        .reports
+                        .report(
+                            &self.inner.store,
+                            &installation,
+                            &self.inner.defaults,
+                            ReportQuery::default(),
+                        )
+                        .await
+                {
+                    tracing::warn!(error = %e, "report cache not warmed");
+                }
+                outcome
+            };
             let outcome = tokio::select! {
                 () = cancel.cancelled() => None,
-                outcome = self.refresh_now(&installation).instrument(span.clone()) => Some(outcome),
+                outcome = work.instrument(span.clone()) => Some(outcome),
             };
             self.lock().running = None;
             let Some(outcome) = outcome else { return };

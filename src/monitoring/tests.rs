@@ -71,7 +71,8 @@ async fn applied(store: &Store) -> Vec<(NaiveDate, Option<[f64; 3]>, Option<[f64
 async fn forecasts_apply_each_segments_calibration_and_are_computed_once() {
     let (store, _dir) = temp_store().await;
     let days = store_days(&store, 6).await;
-    let refresher = ForecastRefresher::new(store.clone(), FlightDefaults::default());
+    let refresher =
+        ForecastRefresher::new(store.clone(), FlightDefaults::default(), Default::default());
 
     let first = refresher.refresh_now(INSTALLATION).await.unwrap();
     assert_eq!(first.computed, 6);
@@ -167,7 +168,9 @@ async fn forecasts_apply_each_segments_calibration_and_are_computed_once() {
 async fn the_background_task_runs_after_a_change_and_reports_while_it_is_due() {
     let (store, _dir) = temp_store().await;
     store_days(&store, 2).await;
-    let refresher = ForecastRefresher::new(store.clone(), FlightDefaults::default());
+    let reports = super::ReportCache::default();
+    let refresher =
+        ForecastRefresher::new(store.clone(), FlightDefaults::default(), reports.clone());
     let guard = refresher.change(INSTALLATION);
     assert!(refresher.is_refreshing(INSTALLATION));
     assert!(!refresher.is_refreshing("another"));
@@ -185,6 +188,15 @@ async fn the_background_task_runs_after_a_change_and_reports_while_it_is_due() {
     }
     assert!(!refresher.is_refreshing(INSTALLATION));
     assert!(applied(&store).await.iter().all(|r| r.1.is_some()));
+    // The whole-history report of the new version is ready before anyone asks.
+    let version = store.stability_version(INSTALLATION).await.unwrap();
+    for _ in 0..500 {
+        if reports.holds(INSTALLATION, version, Default::default()) {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert!(reports.holds(INSTALLATION, version, Default::default()));
     cancel.cancel();
     tokio::time::timeout(Duration::from_secs(5), task)
         .await
@@ -302,7 +314,7 @@ async fn the_report_cache_follows_every_write_through_the_stability_version() {
     );
     assert_eq!(report(cache.clone(), all).await.days.len(), 4);
 
-    let refresher = ForecastRefresher::new(store.clone(), defaults.clone());
+    let refresher = ForecastRefresher::new(store.clone(), defaults.clone(), Default::default());
     refresher.refresh_now(INSTALLATION).await.unwrap();
     moved("the forecasts").await;
     assert!(
