@@ -150,27 +150,38 @@ impl ForecastRefresher {
             };
             let span = tracing::info_span!("dg_forecast_refresh", installation = %installation);
             let started = Instant::now();
-            let work = async {
-                let outcome = self.refresh_now(&installation).await;
-                if outcome.is_ok()
-                    && let Err(e) = self
-                        .inner
-                        .reports
-                        .report(
-                            &self.inner.store,
-                            &installation,
-                            &self.inner.defaults,
-                            ReportQuery::default(),
-                        )
-                        .await
-                {
-                    tracing::warn!(error = %e, "report cache not warmed");
+            let this = self.clone();
+            let name = installation.clone();
+            // A task of its own: a panic fails this refresh, not the refresher.
+            let mut work = tokio::spawn(
+                async move {
+                    let outcome = this.refresh_now(&name).await;
+                    if outcome.is_ok()
+                        && let Err(e) = this
+                            .inner
+                            .reports
+                            .report(
+                                &this.inner.store,
+                                &name,
+                                &this.inner.defaults,
+                                ReportQuery::default(),
+                            )
+                            .await
+                    {
+                        tracing::warn!(error = %e, "report cache not warmed");
+                    }
+                    outcome
                 }
-                outcome
-            };
+                .instrument(span.clone()),
+            );
             let outcome = tokio::select! {
-                () = cancel.cancelled() => None,
-                outcome = work.instrument(span.clone()) => Some(outcome),
+                () = cancel.cancelled() => {
+                    work.abort();
+                    None
+                }
+                joined = &mut work => Some(joined.unwrap_or_else(|e| {
+                    Err(StoreError::Constraint(format!("forecast refresh ended: {e}")))
+                })),
             };
             self.lock().running = None;
             let Some(outcome) = outcome else { return };
