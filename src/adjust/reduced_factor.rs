@@ -6,7 +6,9 @@ use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 
-use super::linear_solver::{BlockPattern, LinearSolverError, SolverKind, SolverOptions, SpdSolver};
+use super::linear_solver::{
+    BlockPairId, BlockPattern, LinearSolverError, SolverKind, SolverOptions, SpdSolver,
+};
 use super::schur::{Pattern, ReducedSystem};
 
 /// Factorisation of S on a fixed pattern.
@@ -15,6 +17,9 @@ pub struct ReducedFactor {
     blocks: Arc<BlockPattern>,
     solver: SpdSolver,
     values: Vec<f64>,
+    /// Pair id of each block of the reduced system, then of each exposure's border block.
+    ids: Vec<BlockPairId>,
+    global_id: Option<BlockPairId>,
     n_exposures: usize,
     n_globals: usize,
 }
@@ -72,18 +77,33 @@ impl ReducedFactor {
         n_globals: usize,
     ) -> Result<Self, FactorError> {
         let mut sizes = vec![6; n_exposures];
-        let mut pairs: Vec<(usize, usize)> = pattern.keys().copied().collect();
+        let mut pairs: Vec<(usize, usize)> = pattern.pairs().to_vec();
         if n_globals > 0 {
             sizes.push(n_globals);
             pairs.extend((0..n_exposures).map(|e| (n_exposures, e)));
         }
-        let blocks = BlockPattern::new(&sizes, pairs)?;
+        let blocks = BlockPattern::new(&sizes, pairs.iter().copied())?;
+        let ids = pairs
+            .iter()
+            .map(|&(bi, bj)| {
+                blocks.pair(bi, bj).ok_or_else(|| {
+                    FactorError::Numerical(format!("block ({bi}, {bj}) missing from the pattern"))
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let global_id = if n_globals > 0 {
+            blocks.pair(n_exposures, n_exposures)
+        } else {
+            None
+        };
         let solver = SpdSolver::new(blocks.pattern(), SolverOptions::default())?;
         let values = vec![0.0; blocks.pattern().nnz()];
         Ok(Self {
             blocks: Arc::new(blocks),
             solver,
             values,
+            ids,
+            global_id,
             n_exposures,
             n_globals,
         })
@@ -97,30 +117,34 @@ impl ReducedFactor {
     /// Copies S into the pattern and factors it.
     pub fn factor(&mut self, sys: &ReducedSystem) -> Result<(), FactorError> {
         self.values.iter_mut().for_each(|v| *v = 0.0);
-        let missing =
-            |bi, bj| FactorError::Numerical(format!("block ({bi}, {bj}) missing from the pattern"));
-        for (&(e1, e2), &k) in sys.pattern.iter() {
-            let id = self.blocks.pair(e1, e2).ok_or_else(|| missing(e1, e2))?;
+        let n_blocks = sys.blocks.len();
+        if n_blocks
+            + if self.n_globals > 0 {
+                self.n_exposures
+            } else {
+                0
+            }
+            != self.ids.len()
+        {
+            return Err(FactorError::Numerical(
+                "the reduced system does not match the analysed pattern".into(),
+            ));
+        }
+        for (block, id) in sys.blocks.iter().zip(&self.ids) {
             self.blocks
-                .add_block(&mut self.values, id, sys.blocks[k].as_slice());
+                .add_block(&mut self.values, *id, block.as_slice());
         }
         let g = self.n_globals;
-        if g > 0 {
-            let m = self.n_exposures;
-            let mut buf = vec![0.0; 6 * g];
-            for e in 0..m {
-                // Rows of the global block × columns of exposure e, column-major.
-                for c in 0..6 {
-                    for r in 0..g {
-                        buf[c * g + r] = sys.border[(r, 6 * e + c)];
-                    }
-                }
-                let id = self.blocks.pair(m, e).ok_or_else(|| missing(m, e))?;
-                self.blocks.add_block(&mut self.values, id, &buf);
+        if let Some(global_id) = self.global_id {
+            // The border's column-major storage (g × 6m) holds each exposure's g × 6 block
+            // contiguously, as `add_block` wants it.
+            let border = sys.border.as_slice();
+            for (e, id) in self.ids[n_blocks..].iter().enumerate() {
+                self.blocks
+                    .add_block(&mut self.values, *id, &border[6 * e * g..6 * (e + 1) * g]);
             }
-            let id = self.blocks.pair(m, m).ok_or_else(|| missing(m, m))?;
             self.blocks
-                .add_block(&mut self.values, id, sys.global.as_slice());
+                .add_block(&mut self.values, global_id, sys.global.as_slice());
         }
         self.solver.factor(&self.values)?;
         Ok(())

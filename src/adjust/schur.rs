@@ -4,14 +4,19 @@
 //! `[U W; Wᵀ V] [δc; δp] = [bc; bp]`, V block diagonal. Eliminating the points gives the
 //! reduced system `S δc = bc − W V⁻¹ bp`, `S = U − W V⁻¹ Wᵀ`, and back-substitution
 //! `δp_j = V_j⁻¹ (bp_j − W_jᵀ δc)`.
+//!
+//! The image globals (boresight, self-calibration) are shared by every image row: their
+//! contributions are accumulated in compact slot-major buffers (one contiguous run of the
+//! active image globals per exposure column) and mapped to the global columns once per
+//! assembly, so the hot loops are plain vectorisable axpys.
 
 use std::sync::Arc;
 
 use rustc_hash::FxHashMap;
 
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Matrix6x3, RowVector3, Vector3};
 
-use super::evaluate::{State, frames, image_row, prior_rows};
+use super::evaluate::{MAX_IMAGE_GLOBALS, State, frames, image_row, prior_rows};
 use super::problem::Problem;
 
 /// The reduced camera system in block form: 6×6 exposure blocks on the covisibility pattern
@@ -20,7 +25,7 @@ use super::problem::Problem;
 pub struct ReducedSystem {
     pub n_exposures: usize,
     pub n_globals: usize,
-    /// (e1, e2) with e1 ≥ e2 → index into `blocks`.
+    /// Block `k` holds the pair `pattern.pairs()[k]` (rows of e1, columns of e2, e1 ≥ e2).
     pub pattern: Arc<Pattern>,
     pub blocks: Vec<Matrix6<f64>>,
     /// Row g (active global column), columns 6e..6e+6.
@@ -47,22 +52,11 @@ impl ReducedSystem {
         }
     }
 
-    /// Adds `m` (rows of e1, columns of e2) into the lower triangle.
-    fn add_exposure_block(&mut self, e1: usize, e2: usize, m: &Matrix6<f64>) {
-        if e1 >= e2 {
-            let k = self.pattern[&(e1, e2)];
-            self.blocks[k] += m;
-        } else {
-            let k = self.pattern[&(e2, e1)];
-            self.blocks[k] += m.transpose();
-        }
-    }
-
     /// The diagonal of the reduced matrix.
     pub fn diagonal(&self) -> DVector<f64> {
         let mut d = DVector::zeros(self.dimension());
         for e in 0..self.n_exposures {
-            let b = &self.blocks[self.pattern[&(e, e)]];
+            let b = &self.blocks[self.pattern.diagonal(e)];
             for i in 0..6 {
                 d[6 * e + i] = b[(i, i)];
             }
@@ -82,39 +76,126 @@ pub struct PointBlock {
     pub v_inv: Matrix3<f64>,
     pub bp: Vector3<f64>,
     /// (exposure, W_ej = J_eᵀ J_p: 6×3) per kept observation.
-    pub w_exposures: Vec<(usize, nalgebra::Matrix6x3<f64>)>,
-    /// (active global column, W_gj row 1×3).
-    pub w_globals: Vec<(usize, nalgebra::RowVector3<f64>)>,
+    pub w_exposures: Vec<(usize, Matrix6x3<f64>)>,
+    /// (active global column, W_gj row 1×3), in the order of the image globals.
+    pub w_globals: Vec<(usize, RowVector3<f64>)>,
+}
+
+/// Where the contribution of one pair of a point's observations goes in the reduced system.
+#[derive(Debug, Clone, Copy)]
+struct PairSlot {
+    block: usize,
+    /// The pair (a, b) lies in the upper triangle: add the transpose.
+    transposed: bool,
+}
+
+/// The covisibility pattern of one solve: diagonal blocks, every pair of exposures that see one
+/// point, and per point its kept observations with the block of each pair of them (built once
+/// per solve, so that the assembly needs no lookups).
+#[derive(Debug, Clone)]
+pub struct Pattern {
+    n_exposures: usize,
+    /// (e1, e2) with e1 ≥ e2 per block; blocks 0..n_exposures are the diagonals (e, e).
+    pairs: Vec<(usize, usize)>,
+    obs_ptr: Vec<usize>,
+    obs: Vec<usize>,
+    /// Per point, the pairs (a, b ≤ a) of its kept observations, row by row.
+    pair_ptr: Vec<usize>,
+    pair_slots: Vec<PairSlot>,
+}
+
+impl Pattern {
+    /// Number of blocks.
+    pub fn len(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// (e1, e2), e1 ≥ e2, of every block in block order.
+    pub fn pairs(&self) -> &[(usize, usize)] {
+        &self.pairs
+    }
+
+    /// Block of the diagonal pair (e, e).
+    pub fn diagonal(&self, e: usize) -> usize {
+        debug_assert!(e < self.n_exposures);
+        e
+    }
+
+    /// The kept image observations of point `j`.
+    pub fn point_observations(&self, j: usize) -> &[usize] {
+        &self.obs[self.obs_ptr[j]..self.obs_ptr[j + 1]]
+    }
+
+    fn point_pairs(&self, j: usize) -> &[PairSlot] {
+        &self.pair_slots[self.pair_ptr[j]..self.pair_ptr[j + 1]]
+    }
 }
 
 /// The covisibility pattern: diagonal blocks and every pair of exposures that see one point.
 pub fn covisibility_pattern(problem: &Problem) -> Arc<Pattern> {
-    let mut pattern = Pattern::default();
     let n_exp = problem.flight.exposures.len();
+    let mut index: FxHashMap<(usize, usize), usize> = FxHashMap::default();
+    let mut pairs = Vec::with_capacity(n_exp);
     for e in 0..n_exp {
-        let k = pattern.len();
-        pattern.insert((e, e), k);
+        index.insert((e, e), e);
+        pairs.push((e, e));
     }
     let obs = &problem.flight.observations;
+    let mut obs_ptr = vec![0];
+    let mut kept_obs = Vec::new();
+    let mut pair_ptr = vec![0];
+    let mut pair_slots = Vec::new();
     for list in &problem.point_observations {
-        let exps: Vec<usize> = list
-            .iter()
-            .filter(|i| !problem.removed[**i])
-            .map(|i| obs[*i].exposure)
-            .collect();
-        for (a, &e1) in exps.iter().enumerate() {
-            for &e2 in &exps[..a] {
+        let start = kept_obs.len();
+        kept_obs.extend(list.iter().copied().filter(|i| !problem.removed[*i]));
+        obs_ptr.push(kept_obs.len());
+        for a in start..kept_obs.len() {
+            let e1 = obs[kept_obs[a]].exposure;
+            for b in start..=a {
+                let e2 = obs[kept_obs[b]].exposure;
                 let key = if e1 >= e2 { (e1, e2) } else { (e2, e1) };
-                let k = pattern.len();
-                pattern.entry(key).or_insert(k);
+                let next = pairs.len();
+                let block = *index.entry(key).or_insert_with(|| {
+                    pairs.push(key);
+                    next
+                });
+                pair_slots.push(PairSlot {
+                    block,
+                    transposed: e1 < e2,
+                });
             }
         }
+        pair_ptr.push(pair_slots.len());
     }
-    Arc::new(pattern)
+    Arc::new(Pattern {
+        n_exposures: n_exp,
+        pairs,
+        obs_ptr,
+        obs: kept_obs,
+        pair_ptr,
+        pair_slots,
+    })
 }
 
-/// Exposure pairs (e1 ≥ e2) of the reduced system → block index.
-pub type Pattern = FxHashMap<(usize, usize), usize>;
+/// `dst[q] += a·x[q] + b·y[q]` over `dst`'s length.
+#[inline(always)]
+fn axpy2(dst: &mut [f64], a: f64, x: &[f64], b: f64, y: &[f64]) {
+    let n = dst.len();
+    let (x, y) = (&x[..n], &y[..n]);
+    for q in 0..n {
+        dst[q] += a * x[q] + b * y[q];
+    }
+}
+
+/// `dst[q] -= a·x[q] + b·y[q] + c·z[q]` over `dst`'s length.
+#[inline(always)]
+fn axpy3_sub(dst: &mut [f64], a: f64, x: &[f64], b: f64, y: &[f64], c: f64, z: &[f64]) {
+    let n = dst.len();
+    let (x, y, z) = (&x[..n], &y[..n], &z[..n]);
+    for q in 0..n {
+        dst[q] -= a * x[q] + b * y[q] + c * z[q];
+    }
+}
 
 /// Linearises everything at `state`, applies LM damping `lambda` (N_ii·(1+λ)) and eliminates
 /// the points. Returns the reduced system, the per-point blocks and vᵀPv at `state`.
@@ -142,7 +223,7 @@ pub fn assemble(
         }
         if let Some(e) = row.exposure {
             let je = &row.j_exposure;
-            sys.add_exposure_block(e, e, &(je.transpose() * je));
+            sys.blocks[pattern.diagonal(e)] += je.transpose() * je;
             let g = je.transpose() * row.r;
             for a in 0..6 {
                 sys.rhs[6 * e + a] -= g[a];
@@ -162,9 +243,10 @@ pub fn assemble(
         }
     }
 
-    // Image observations point by point, eliminating each point as soon as it is complete.
-    // Every image row has the same image globals (boresight, self-calibration) in the same
-    // order: accumulate their normal block by slot and map it to columns once at the end.
+    // Image observations point by point. Every image row has the same image globals
+    // (boresight, self-calibration) in the same order; the active ones are accumulated by slot
+    // q (column `img_cols[q]`): `gg` (q×q), `border_q` (per exposure column 6e+a a run of
+    // slots) and `rhs_q`.
     let frames = frames(problem, state);
     let mut img_globals: Vec<usize> = problem
         .boresight
@@ -172,20 +254,26 @@ pub fn assemble(
         .unwrap_or_default();
     img_globals
         .extend((0..problem.self_calibration.len()).map(|t| problem.self_calibration_start + t));
-    let img_cols: Vec<Option<usize>> = img_globals.iter().map(|g| cols[*g]).collect();
-    let k = img_globals.len();
-    let mut gg = vec![0.0; k * k];
+    let (img_slots, img_cols): (Vec<usize>, Vec<usize>) = img_globals
+        .iter()
+        .enumerate()
+        .filter_map(|(s, g)| cols[*g].map(|c| (s, c)))
+        .unzip();
+    let ka = img_cols.len();
+    let mut gg = vec![0.0; ka * ka];
+    let mut border_q = vec![0.0; m6 * ka];
+    let mut rhs_q = vec![0.0; ka];
+    let (mut gx, mut gy) = ([0.0; MAX_IMAGE_GLOBALS], [0.0; MAX_IMAGE_GLOBALS]);
     let mut blocks: Vec<Option<PointBlock>> = vec![None; n_points];
     for j in 0..n_points {
-        if !problem.point_active(j) {
+        let kept = pattern.point_observations(j);
+        if kept.is_empty() {
             continue;
         }
-        let mut w_exposures = Vec::new();
-        let mut wg_acc = [nalgebra::RowVector3::zeros(); super::evaluate::MAX_IMAGE_GLOBALS];
-        for &i in &problem.point_observations[j] {
-            if problem.removed[i] {
-                continue;
-            }
+        let mut w_exposures = Vec::with_capacity(kept.len());
+        // W_gj by slot, one run per point coordinate.
+        let mut wg = [[0.0; MAX_IMAGE_GLOBALS]; 3];
+        for &i in kept {
             let row = image_row(problem, state, &frames, i);
             cost += row.r.norm_squared();
             let e = problem.flight.observations[i].exposure;
@@ -193,64 +281,68 @@ pub fn assemble(
             let je = &row.j_exposure;
             v[j] += jp.transpose() * jp;
             bp[j] -= jp.transpose() * row.r;
-            sys.add_exposure_block(e, e, &(je.transpose() * je));
+            sys.blocks[pattern.diagonal(e)] += je.transpose() * je;
             let g = je.transpose() * row.r;
             for a in 0..6 {
                 sys.rhs[6 * e + a] -= g[a];
             }
             w_exposures.push((e, je.transpose() * jp));
-            debug_assert_eq!(row.n_globals, k);
-            for s in 0..k {
-                let jg = &row.j_globals[s].1;
-                for t in 0..=s {
-                    gg[s * k + t] += jg.dot(&row.j_globals[t].1);
-                }
-                let Some(c) = img_cols[s] else { continue };
-                let cross = jg.transpose() * je;
-                for a in 0..6 {
-                    sys.border[(c, 6 * e + a)] += cross[a];
-                }
-                sys.rhs[m6 + c] -= jg.dot(&row.r);
-                wg_acc[s] += jg.transpose() * jp;
+            debug_assert_eq!(row.n_globals, img_globals.len());
+            for (q, &s) in img_slots.iter().enumerate() {
+                gx[q] = row.j_globals[s].1.x;
+                gy[q] = row.j_globals[s].1.y;
+            }
+            let (gx, gy) = (&gx[..ka], &gy[..ka]);
+            // Lower triangle (t ≤ q) only; mirrored when mapped to the columns.
+            for q in 0..ka {
+                axpy2(&mut gg[q * ka..q * ka + q + 1], gx[q], gx, gy[q], gy);
+            }
+            for a in 0..6 {
+                let run = &mut border_q[(6 * e + a) * ka..(6 * e + a + 1) * ka];
+                axpy2(run, je[(0, a)], gx, je[(1, a)], gy);
+            }
+            axpy2(&mut rhs_q, -row.r.x, gx, -row.r.y, gy);
+            for (p, w) in wg.iter_mut().enumerate() {
+                axpy2(&mut w[..ka], jp[(0, p)], gx, jp[(1, p)], gy);
             }
         }
-        let w_glob = (0..k)
-            .filter_map(|s| img_cols[s].map(|c| (c, wg_acc[s])))
+        let w_globals = (0..ka)
+            .map(|q| (img_cols[q], RowVector3::new(wg[0][q], wg[1][q], wg[2][q])))
             .collect();
         blocks[j] = Some(PointBlock {
             v: v[j],
             v_inv: Matrix3::zeros(),
             bp: bp[j],
             w_exposures,
-            w_globals: w_glob,
+            w_globals,
         });
-    }
-    for s in 0..k {
-        for t in 0..=s {
-            if let (Some(cs), Some(ct)) = (img_cols[s], img_cols[t]) {
-                sys.global[(cs, ct)] += gg[s * k + t];
-                if s != t {
-                    sys.global[(ct, cs)] += gg[s * k + t];
-                }
-            }
-        }
     }
 
     // Damping on the camera side (the points' is applied before their inversion below).
     if lambda > 0.0 {
         for e in 0..n_exp {
-            let k = pattern[&(e, e)];
+            let k = pattern.diagonal(e);
             for a in 0..6 {
                 let d = sys.blocks[k][(a, a)];
                 sys.blocks[k][(a, a)] = d * (1.0 + lambda);
             }
         }
+    }
+    // The image globals' normal block joins the global block before its damping.
+    let mut gq = gg;
+    add_lower_symmetric(&mut sys.global, &img_cols, &gq);
+    if lambda > 0.0 {
         for g in 0..n_glob {
             sys.global[(g, g)] *= 1.0 + lambda;
         }
     }
 
-    for block in blocks.iter_mut().flatten() {
+    // Elimination of the points; the image globals' part again by slot.
+    gq.iter_mut().for_each(|x| *x = 0.0);
+    let mut y_exp: Vec<Matrix6x3<f64>> = Vec::new();
+    let (mut yg, mut wgs) = ([[0.0; MAX_IMAGE_GLOBALS]; 3], [[0.0; MAX_IMAGE_GLOBALS]; 3]);
+    for (j, block) in blocks.iter_mut().enumerate() {
+        let Some(block) = block else { continue };
         let mut vd = block.v;
         for a in 0..3 {
             vd[(a, a)] *= 1.0 + lambda;
@@ -259,41 +351,84 @@ pub fn assemble(
             continue;
         };
         block.v_inv = v_inv;
-        let y_exp: Vec<(usize, nalgebra::Matrix6x3<f64>)> = block
+        y_exp.clear();
+        y_exp.extend(block.w_exposures.iter().map(|(_, w)| w * v_inv));
+        let mut slots = pattern.point_pairs(j).iter();
+        for (a, (e1, y1)) in block
             .w_exposures
             .iter()
-            .map(|(e, w)| (*e, w * v_inv))
-            .collect();
-        let y_glob: Vec<(usize, nalgebra::RowVector3<f64>)> = block
-            .w_globals
-            .iter()
-            .map(|(c, w)| (*c, w * v_inv))
-            .collect();
-        let vb = v_inv * block.bp;
-        for (a, (e1, y1)) in y_exp.iter().enumerate() {
-            for (e2, w2) in &block.w_exposures[..=a] {
-                sys.add_exposure_block(*e1, *e2, &(-(y1 * w2.transpose())));
+            .map(|w| w.0)
+            .zip(&y_exp)
+            .enumerate()
+        {
+            for (_, w2) in &block.w_exposures[..=a] {
+                let Some(slot) = slots.next() else { break };
+                // Subtracting (rather than adding a negated product) keeps nalgebra's
+                // element-wise negation out of the hot loop; a + (−m) = a − m exactly.
+                let m = y1 * w2.transpose();
+                if slot.transposed {
+                    sys.blocks[slot.block] -= m.transpose();
+                } else {
+                    sys.blocks[slot.block] -= m;
+                }
             }
             let r = y1 * block.bp;
             for t in 0..6 {
                 sys.rhs[6 * e1 + t] -= r[t];
             }
         }
-        for (c, yg) in &y_glob {
-            for (e, w) in &block.w_exposures {
-                let cross = yg * w.transpose(); // 1×6
-                for t in 0..6 {
-                    sys.border[(*c, 6 * e + t)] -= cross[t];
-                }
-            }
-            for (ck, wk) in &block.w_globals {
-                sys.global[(*c, *ck)] -= yg.dot(wk);
-            }
-            sys.rhs[m6 + c] -= yg.dot(&block.bp.transpose());
+        if ka == 0 {
+            continue;
         }
-        let _ = vb;
+        for (q, (_, w)) in block.w_globals.iter().enumerate() {
+            let y = w * v_inv;
+            for p in 0..3 {
+                yg[p][q] = y[p];
+                wgs[p][q] = w[p];
+            }
+        }
+        let (y0, y1, y2) = (&yg[0][..ka], &yg[1][..ka], &yg[2][..ka]);
+        for (e, w) in &block.w_exposures {
+            for a in 0..6 {
+                let run = &mut border_q[(6 * e + a) * ka..(6 * e + a + 1) * ka];
+                axpy3_sub(run, w[(a, 0)], y0, w[(a, 1)], y1, w[(a, 2)], y2);
+            }
+        }
+        let (w0, w1, w2) = (&wgs[0][..ka], &wgs[1][..ka], &wgs[2][..ka]);
+        for q in 0..ka {
+            let run = &mut gq[q * ka..q * ka + q + 1];
+            axpy3_sub(run, y0[q], w0, y1[q], w1, y2[q], w2);
+        }
+        let (b0, b1, b2) = (block.bp.x, block.bp.y, block.bp.z);
+        axpy3_sub(&mut rhs_q, b0, y0, b1, y1, b2, y2);
+    }
+    add_lower_symmetric(&mut sys.global, &img_cols, &gq);
+    for q in 0..ka {
+        sys.rhs[m6 + img_cols[q]] += rhs_q[q];
+    }
+    if ka > 0 {
+        let border = sys.border.as_mut_slice();
+        for (col, run) in border_q.chunks_exact(ka).enumerate() {
+            for (q, x) in run.iter().enumerate() {
+                border[col * n_glob + img_cols[q]] += x;
+            }
+        }
     }
     (sys, blocks, cost)
+}
+
+/// Adds the lower triangle of the slot matrix `m` (ka × ka, row-major) at columns `cols`
+/// (ascending) to both triangles of `global`.
+fn add_lower_symmetric(global: &mut DMatrix<f64>, cols: &[usize], m: &[f64]) {
+    let ka = cols.len();
+    for q in 0..ka {
+        for t in 0..q {
+            let x = m[q * ka + t];
+            global[(cols[q], cols[t])] += x;
+            global[(cols[t], cols[q])] += x;
+        }
+        global[(cols[q], cols[q])] += m[q * ka + q];
+    }
 }
 
 /// δp_j = V_j⁻¹ (bp_j − W_jᵀ δc) for every point.
