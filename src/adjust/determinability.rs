@@ -38,6 +38,16 @@ pub fn check(problem: &Problem) -> Result<(), AdjustError> {
             ),
         ));
     }
+    check_geometry(problem)
+}
+
+/// The part of [`check`] that depends on which observations are kept and on the groups: rays
+/// per point and exposure, separable strip offsets and lever arm. Enough for a re-check after
+/// data snooping removed observations, or for a problem whose self-calibration terms and options
+/// already passed [`check`] (the self-calibration test is a Gram–Schmidt over the format).
+pub fn check_geometry(problem: &Problem) -> Result<(), AdjustError> {
+    let flight = problem.flight;
+    let opts = &flight.options;
     let obs = &flight.observations;
     for (j, list) in problem.point_observations.iter().enumerate() {
         let p = &flight.points[j];

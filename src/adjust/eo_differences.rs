@@ -10,7 +10,7 @@ use super::evaluate::State;
 use super::problem::{Mode, Problem};
 use super::result::{EoDifferenceExposure, EoDifferenceStats, EoDifferences};
 use super::rotation::{angle_difference, angles, rotation};
-use super::{AdjustError, resection, solver};
+use super::{AdjustError, solver};
 use crate::flight::Flight;
 
 /// Runs the control-only adjustment and compares. `boresight` is the integrated estimate
@@ -105,24 +105,27 @@ fn control_only(
     problem.origin = ip.origin;
     problem.boresight_fixed = boresight;
     problem.removed = ip.removed.clone();
-    super::determinability::check(&problem)?;
-    // Start from the integrated solution: same points and poses, calibration dropped.
-    let mut initial = match resection::initial_state(&problem) {
-        Ok(s) => s,
-        Err(_) => integrated.clone(),
-    };
-    initial.centres = integrated.centres.clone();
-    initial.points = integrated.points.clone();
-    initial.body = (0..f.exposures.len())
-        .map(|e| angles(&(integrated.camera_rotation(ip, e) * rotation(boresight).transpose())))
-        .collect();
+    // Same self-calibration terms as the integrated problem (which passed the full check) or
+    // none: only the geometry needs checking.
+    super::determinability::check_geometry(&problem)?;
+    // Start from the integrated solution: same points and poses, calibration dropped. (Every
+    // unknown is set from it, so no resection is needed.)
+    let mut globals = vec![0.0; problem.globals.len()];
     if keep_selfcal {
         let k = problem.self_calibration.len();
-        initial.globals[problem.self_calibration_start..problem.self_calibration_start + k]
+        globals[problem.self_calibration_start..problem.self_calibration_start + k]
             .copy_from_slice(
                 &integrated.globals[ip.self_calibration_start..ip.self_calibration_start + k],
             );
     }
+    let initial = State {
+        centres: integrated.centres.clone(),
+        body: (0..f.exposures.len())
+            .map(|e| angles(&(integrated.camera_rotation(ip, e) * rotation(boresight).transpose())))
+            .collect(),
+        points: integrated.points.clone(),
+        globals,
+    };
     Ok(solver::solve(&problem, initial)?.state)
 }
 

@@ -115,10 +115,21 @@ pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -
     let pp = cam.principal_point_mm;
     let xbar = obs.xy_mm[0] - pp[0];
     let ybar = obs.xy_mm[1] - pp[1];
-    let (dx, dy) =
-        problem
-            .self_calibration
-            .correction(xbar, ybar, state.self_calibration_values(problem));
+    // The self-calibration basis once, for both the correction (summed in the order of
+    // `SelfCalibrationModel::correction`) and the Jacobian columns.
+    let k = problem.self_calibration.len();
+    let mut basis = [(0.0, 0.0); MAX_IMAGE_GLOBALS];
+    let (mut dx, mut dy) = (0.0, 0.0);
+    if k > 0 {
+        problem.self_calibration.basis(xbar, ybar, &mut basis[..k]);
+        for ((fx, fy), value) in basis[..k]
+            .iter()
+            .zip(state.self_calibration_values(problem))
+        {
+            dx += value * fx;
+            dy += value * fy;
+        }
+    }
     let model = Vector2::new(
         pp[0] - c * uvw.x / uvw.z + dx,
         pp[1] - c * uvw.y / uvw.z + dy,
@@ -147,10 +158,7 @@ pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -
             n += 1;
         }
     }
-    if !problem.self_calibration.is_empty() {
-        let mut basis = [(0.0, 0.0); MAX_IMAGE_GLOBALS];
-        let k = problem.self_calibration.len();
-        problem.self_calibration.basis(xbar, ybar, &mut basis[..k]);
+    if k > 0 {
         for (t, (fx, fy)) in basis[..k].iter().enumerate() {
             j_globals[n] = (
                 problem.self_calibration_start + t,

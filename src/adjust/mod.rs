@@ -30,7 +30,7 @@ pub use result::AdjustmentResult;
 
 use problem::{GlobalKind, Mode, Problem};
 use result::{Convergence, FlaggedObservation, ObservationCounts, VarianceComponent};
-use statistics::{ObservationStatistic, cofactors, group_sums, observation_statistics};
+use statistics::{ObservationStatistic, camera_cofactors, cofactors_and_statistics, group_sums};
 use summary::{Adjusted, CRITICAL_W};
 
 use crate::flight::Flight;
@@ -51,8 +51,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
 
     if opts.variance_components {
         for _ in 0..10 {
-            let q = cofactors(&solution, flight.exposures.len())?;
-            let stats = observation_statistics(&problem, &solution.state, &solution, &q);
+            let (_, stats) = cofactors_and_statistics(&problem, &solution.state, &solution)?;
             let sums = group_sums(&stats);
             let mut done = true;
             for (k, (n, vpv, r)) in sums.iter().enumerate() {
@@ -77,8 +76,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     let mut cached: Option<(statistics::Cofactors, Vec<ObservationStatistic>)> = None;
     if opts.snooping {
         while flagged.len() < MAX_SNOOPED {
-            let q = cofactors(&solution, flight.exposures.len())?;
-            let stats = observation_statistics(&problem, &solution.state, &solution, &q);
+            let (q, stats) = cofactors_and_statistics(&problem, &solution.state, &solution)?;
             let Some((i, w)) = worst_image_observation(&stats) else {
                 break;
             };
@@ -104,7 +102,8 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
             if !p.is_control() && kept.len() == 1 {
                 problem.removed[kept[0]] = true;
             }
-            determinability::check(&problem)?;
+            // Only the kept observations changed: the self-calibration terms passed already.
+            determinability::check_geometry(&problem)?;
             solution = solver::solve(&problem, solution.state.clone())?;
             adjustments += 1;
         }
@@ -113,7 +112,11 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     let mut eliminated: Vec<(usize, f64, f64, f64)> = Vec::new();
     if opts.eliminate_insignificant {
         loop {
-            let q = cofactors(&solution, flight.exposures.len())?;
+            // The parameter tests need Q_cc only; the points' cofactors follow at the end.
+            let q = statistics::Cofactors {
+                camera: camera_cofactors(&solution)?,
+                points: Vec::new(),
+            };
             let r = statistics::redundancy(&problem, &solution);
             let sigma0 = (solution.cost / r.max(1) as f64).sqrt();
             let stats: Vec<ObservationStatistic> = Vec::new();
@@ -123,8 +126,8 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
                 q: &q,
                 stats: &stats,
                 sigma0,
-                redundancy: r,
                 eliminated: &eliminated,
+                t_crit: summary::t_quantile(opts.significance_level, r),
             };
             let crit = view.t_critical();
             let weakest = (0..problem.globals.len())
@@ -138,8 +141,12 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
                 .min_by(|a, b| a.3.abs().total_cmp(&b.3.abs()));
             let Some((g, v, s, t)) = weakest else {
                 if cached.is_none() {
-                    let stats = observation_statistics(&problem, &solution.state, &solution, &q);
-                    cached = Some((q, stats));
+                    cached = Some(statistics::point_statistics(
+                        &problem,
+                        &solution.state,
+                        &solution,
+                        q.camera,
+                    ));
                 }
                 break;
             };
@@ -155,11 +162,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
 
     let (q, stats) = match cached {
         Some(c) => c,
-        None => {
-            let q = cofactors(&solution, flight.exposures.len())?;
-            let stats = observation_statistics(&problem, &solution.state, &solution, &q);
-            (q, stats)
-        }
+        None => cofactors_and_statistics(&problem, &solution.state, &solution)?,
     };
     let redundancy = statistics::redundancy(&problem, &solution);
     if redundancy <= 0 {
@@ -200,8 +203,8 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         q: &q,
         stats: &stats,
         sigma0,
-        redundancy,
         eliminated: &eliminated,
+        t_crit: summary::t_quantile(opts.significance_level, redundancy),
     };
     let boresight_rad = solution.state.boresight(&problem);
     let counts = ObservationCounts {

@@ -52,7 +52,7 @@ pub fn redundancy(problem: &Problem, solution: &Solution) -> i64 {
 
 fn point_columns(block: &PointBlock, m6: usize) -> Vec<(usize, nalgebra::RowVector3<f64>)> {
     // Camera-side columns of W_jᵀ (3 × n_c) as (column, 3-vector) pairs.
-    let mut cols = Vec::new();
+    let mut cols = Vec::with_capacity(6 * block.w_exposures.len() + block.w_globals.len());
     for (e, w) in &block.w_exposures {
         for a in 0..6 {
             cols.push((6 * e + a, w.row(a).into_owned()));
@@ -64,112 +64,152 @@ fn point_columns(block: &PointBlock, m6: usize) -> Vec<(usize, nalgebra::RowVect
     cols
 }
 
-/// Cofactor matrices of all unknowns.
-pub fn cofactors(solution: &Solution, n_exposures: usize) -> Result<Cofactors, super::AdjustError> {
-    let camera = solution
+/// Q_cc = S⁻¹ of the camera-side unknowns at the solution.
+pub fn camera_cofactors(solution: &Solution) -> Result<CameraCofactors, super::AdjustError> {
+    solution
         .factor
         .cofactors()
         .map_err(|e| super::AdjustError::Numerical {
             message: format!("covariance: {e:?}"),
-        })?;
-    let m6 = 6 * n_exposures;
-    let points = solution
-        .points
-        .iter()
-        .map(|b| {
-            b.as_ref().map(|b| {
-                // Z = Wᵀ Q_cc W, as Σ_a w_aᵀ t_aᵀ with t_a = Σ_b Q[a, b] w_bᵀ.
-                let cols = point_columns(b, m6);
-                let mut z = Matrix3::zeros();
-                for (ca, wa) in &cols {
-                    let mut t = Vector3::zeros();
-                    for (cb, wb) in &cols {
-                        t += wb.transpose() * camera[(*ca, *cb)];
-                    }
-                    z += wa.transpose() * t.transpose();
-                }
-                b.v_inv + b.v_inv * z * b.v_inv
-            })
         })
-        .collect();
-    Ok(Cofactors { camera, points })
 }
 
-/// Q_pc row block of point j against camera column `col`: −V⁻¹ Σ_b w_bᵀ Q[b, col].
-fn q_point_camera(
-    block: &PointBlock,
-    cols: &[(usize, nalgebra::RowVector3<f64>)],
-    q: &CameraCofactors,
-    col: usize,
-) -> Vector3<f64> {
-    let mut s = Vector3::zeros();
-    for (cb, wb) in cols {
-        s += wb.transpose() * q[(*cb, col)];
-    }
-    -(block.v_inv * s)
-}
-
-/// Redundancy numbers and whitened residuals of every observation at the solution.
-pub fn observation_statistics(
+/// Cofactors of all unknowns and the statistics of every observation at the solution.
+pub fn cofactors_and_statistics(
     problem: &Problem,
     state: &State,
     solution: &Solution,
-    q: &Cofactors,
-) -> Vec<ObservationStatistic> {
+) -> Result<(Cofactors, Vec<ObservationStatistic>), super::AdjustError> {
+    Ok(point_statistics(
+        problem,
+        state,
+        solution,
+        camera_cofactors(solution)?,
+    ))
+}
+
+/// Given Q_cc: the points' cofactors Q_pp = V⁻¹ + V⁻¹ Wᵀ Q_cc W V⁻¹, and the redundancy
+/// numbers and whitened residuals of every observation (image rows from J Qxx Jᵀ =
+/// Jc Qcc Jcᵀ + 2 sym(Jc Qcp Jpᵀ) + Jp Qpp Jpᵀ with Qcp = −Q_cc W V⁻¹).
+///
+/// Per point, T = Wᵀ Q_cc (3 × its camera columns) serves both Q_pp = V⁻¹ + V⁻¹ T W V⁻¹ and
+/// Q_pc = −V⁻¹ T; per exposure, the block of Q_cc over its 6 columns and the image globals is
+/// gathered once for the Jc Qcc Jcᵀ of all its rows.
+pub fn point_statistics(
+    problem: &Problem,
+    state: &State,
+    solution: &Solution,
+    camera: CameraCofactors,
+) -> (Cofactors, Vec<ObservationStatistic>) {
     let n_exp = problem.flight.exposures.len();
     let m6 = 6 * n_exp;
     let (active, _) = problem.active_columns();
-    let qc = &q.camera;
+    let qc = &camera;
     let frames = frames(problem, state);
+    let mut points: Vec<Option<Matrix3<f64>>> = vec![None; solution.points.len()];
     let mut out = Vec::new();
+    // The active image globals (boresight, self-calibration) as reduced-system columns, in the
+    // order of every image row's and every point's global entries.
+    let img_cols: Vec<usize> = solution
+        .points
+        .iter()
+        .flatten()
+        .next()
+        .map(|b| b.w_globals.iter().map(|(c, _)| m6 + c).collect())
+        .unwrap_or_default();
+    let ne = 6 + img_cols.len();
+    // Q_cc over (6 columns of e, image globals), column-major ne × ne, gathered on first use.
+    let mut q_exposure: Vec<Option<Vec<f64>>> = vec![None; n_exp];
+    let mut t = Vec::new();
+    let mut qpc: Vec<Vector3<f64>> = Vec::new();
+    let mut jc = vec![[0.0; 2]; ne];
+    let mut local = vec![0usize; ne];
     for (j, block) in solution.points.iter().enumerate() {
         let Some(block) = block else { continue };
         let cols = point_columns(block, m6);
-        let qpp = q.points[j].unwrap_or_default();
-        // Q_pc of this point against each of its camera-side columns, computed once.
-        let qpc: rustc_hash::FxHashMap<usize, Vector3<f64>> = cols
-            .iter()
-            .map(|(c, _)| (*c, q_point_camera(block, &cols, qc, *c)))
-            .collect();
-        for &i in &problem.point_observations[j] {
-            if problem.removed[i] {
-                continue;
+        // T = Wᵀ Q_cc restricted to the point's columns (3 × nc).
+        t.clear();
+        t.extend(cols.iter().map(|(cb, _)| {
+            let mut s = Vector3::zeros();
+            for (ca, wa) in &cols {
+                s += wa.transpose() * qc[(*ca, *cb)];
             }
+            s
+        }));
+        let mut z = Matrix3::zeros();
+        for (tb, (_, wb)) in t.iter().zip(&cols) {
+            z += wb.transpose() * tb.transpose();
+        }
+        let qpp = block.v_inv + block.v_inv * z * block.v_inv;
+        points[j] = Some(qpp);
+        qpc.clear();
+        qpc.extend(t.iter().map(|tb| -(block.v_inv * tb)));
+
+        let n_obs = block.w_exposures.len();
+        let kept = problem.point_observations[j]
+            .iter()
+            .copied()
+            .filter(|i| !problem.removed[*i]);
+        for (k, i) in kept.enumerate() {
             let row = image_row(problem, state, &frames, i);
             let e = problem.flight.observations[i].exposure;
-            // Camera-side entries of this row: exposure 6 + active globals.
-            let mut jc: Vec<(usize, nalgebra::Vector2<f64>)> = (0..6)
-                .map(|a| (6 * e + a, row.j_exposure.column(a).into_owned()))
-                .collect();
+            debug_assert_eq!(block.w_exposures[k].0, e);
+            // Camera-side entries of this row (exposure 6 + active image globals) and their
+            // local columns in the point's list.
+            for a in 0..6 {
+                jc[a] = [row.j_exposure[(0, a)], row.j_exposure[(1, a)]];
+                local[a] = 6 * k + a;
+            }
+            let mut q = 6;
             for (g, v) in &row.j_globals[..row.n_globals] {
-                if let Some(c) = active[*g] {
-                    jc.push((m6 + c, *v));
+                if active[*g].is_some() {
+                    jc[q] = [v.x, v.y];
+                    local[q] = 6 * n_obs + (q - 6);
+                    q += 1;
                 }
             }
-            // J Qxx Jᵀ = Jc Qcc Jcᵀ + 2 sym(Jc Qcp Jpᵀ) + Jp Qpp Jpᵀ.
-            let mut m = nalgebra::Matrix2::zeros();
-            for (ca, va) in &jc {
-                for (cb, vb) in &jc {
-                    m += va * vb.transpose() * qc[(*ca, *cb)];
+            debug_assert_eq!(q, ne);
+            let qe = q_exposure[e].get_or_insert_with(|| {
+                let idx = |a: usize| if a < 6 { 6 * e + a } else { img_cols[a - 6] };
+                let mut m = vec![0.0; ne * ne];
+                for b in 0..ne {
+                    for a in 0..ne {
+                        m[b * ne + a] = qc[(idx(a), idx(b))];
+                    }
                 }
-                let q_pa = qpc.get(ca).copied().unwrap_or_else(Vector3::zeros); // Q_p,ca
-                let cross = va * (row.j_point * q_pa).transpose();
-                m += cross + cross.transpose();
+                m
+            });
+            let mut d = [0.0; 2];
+            for (b, jb) in jc.iter().enumerate() {
+                let column = &qe[b * ne..(b + 1) * ne];
+                for r in 0..2 {
+                    let u: f64 = jc.iter().zip(column).map(|(ja, q)| ja[r] * q).sum();
+                    d[r] += u * jb[r];
+                }
+                // Cross term Jc Qcp Jpᵀ, twice (both triangles of the symmetric product).
+                let q_pb = qpc[local[b]];
+                for r in 0..2 {
+                    d[r] += 2.0 * jb[r] * row.j_point.row(r).dot(&q_pb.transpose());
+                }
             }
-            m += row.j_point * qpp * row.j_point.transpose();
+            for r in 0..2 {
+                let jp = row.j_point.row(r);
+                d[r] += (jp * qpp).dot(&jp);
+            }
             out.push(ObservationStatistic {
                 group: GROUP_IMAGE,
                 observation: Some(i),
                 point: Some(j),
                 v: vec![row.r.x, row.r.y],
-                redundancy: vec![1.0 - m[(0, 0)], 1.0 - m[(1, 1)]],
+                redundancy: vec![1.0 - d[0], 1.0 - d[1]],
             });
         }
     }
+    let q = Cofactors { camera, points };
     for row in prior_rows(problem, state) {
-        out.push(prior_statistic(&row, problem, q, m6, &active));
+        out.push(prior_statistic(&row, problem, &q, m6, &active));
     }
-    out
+    (q, out)
 }
 
 fn prior_statistic(

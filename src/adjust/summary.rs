@@ -22,9 +22,18 @@ pub struct Adjusted<'p, 'f> {
     pub q: &'p Cofactors,
     pub stats: &'p [ObservationStatistic],
     pub sigma0: f64,
-    pub redundancy: i64,
     /// Parameters eliminated as insignificant: global index → (value, σ, t) when eliminated.
     pub eliminated: &'p [(usize, f64, f64, f64)],
+    /// [`t_quantile`] at the flight's significance level and this redundancy.
+    pub t_crit: f64,
+}
+
+/// Two-sided Student t quantile t(1 − α/2, r) for the parameter tests (r at least 1).
+pub fn t_quantile(level: f64, redundancy: i64) -> f64 {
+    let dof = redundancy.max(1) as f64;
+    StudentsT::new(0.0, 1.0, dof)
+        .map(|t| t.inverse_cdf(1.0 - level / 2.0))
+        .unwrap_or(1.96)
 }
 
 impl Adjusted<'_, '_> {
@@ -45,11 +54,7 @@ impl Adjusted<'_, '_> {
 
     /// t quantile for the parameter tests.
     pub fn t_critical(&self) -> f64 {
-        let level = self.problem.flight.options.significance_level;
-        let dof = self.redundancy.max(1) as f64;
-        StudentsT::new(0.0, 1.0, dof)
-            .map(|t| t.inverse_cdf(1.0 - level / 2.0))
-            .unwrap_or(1.96)
+        self.t_crit
     }
 
     fn tested(&self, g: usize, unit: f64) -> TestedEstimate {

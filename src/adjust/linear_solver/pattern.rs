@@ -163,14 +163,25 @@ impl BlockPattern {
         }
 
         // Scalar CSC straight from the block structure: rows come out sorted because block
-        // rows are sorted and blocks are contiguous index ranges.
+        // rows are sorted and blocks are contiguous index ranges. The base slot of each column
+        // of each pair is where its rows start, recorded on the way.
+        let mut col_base_ptr = Vec::with_capacity(pair_block_row.len() + 1);
+        col_base_ptr.push(0);
+        for &bj in &pair_block_col {
+            let last = col_base_ptr.last().copied().unwrap_or(0);
+            col_base_ptr.push(last + block_start[bj + 1] - block_start[bj]);
+        }
+        let mut col_base = vec![0; col_base_ptr.last().copied().unwrap_or(0)];
         let mut col_ptr = Vec::with_capacity(dim + 1);
         let mut row_idx = Vec::new();
         col_ptr.push(0);
         for bj in 0..n_blocks {
-            for col in block_start[bj]..block_start[bj + 1] {
-                for &bi in &pair_block_row[pair_ptr[bj]..pair_ptr[bj + 1]] {
+            for (jj, col) in (block_start[bj]..block_start[bj + 1]).enumerate() {
+                for k in pair_ptr[bj]..pair_ptr[bj + 1] {
+                    let bi = pair_block_row[k];
+                    // For a diagonal block the column starts at its diagonal entry.
                     let first = if bi == bj { col } else { block_start[bi] };
+                    col_base[col_base_ptr[k] + jj] = row_idx.len();
                     row_idx.extend(first..block_start[bi + 1]);
                 }
                 col_ptr.push(row_idx.len());
@@ -181,23 +192,6 @@ impl BlockPattern {
             col_ptr,
             row_idx,
         };
-
-        let mut col_base_ptr = Vec::with_capacity(pair_block_row.len() + 1);
-        let mut col_base = Vec::new();
-        col_base_ptr.push(0);
-        for (&bi, &bj) in pair_block_row.iter().zip(&pair_block_col) {
-            for col in block_start[bj]..block_start[bj + 1] {
-                // For a diagonal block the column starts at its diagonal entry.
-                let first_row = if bi == bj { col } else { block_start[bi] };
-                let slot = pattern
-                    .slot(first_row, col)
-                    .ok_or(LinearSolverError::Internal {
-                        message: "block pattern lost an entry".into(),
-                    })?;
-                col_base.push(slot);
-            }
-            col_base_ptr.push(col_base.len());
-        }
 
         Ok(Self {
             pattern,
