@@ -99,6 +99,33 @@ pub fn frames(problem: &Problem, state: &State) -> Vec<Frame> {
         .collect()
 }
 
+/// The self-calibration basis of observation `i` (reduced coordinates x̄, ȳ): the problem's
+/// cached one, or evaluated into `local`.
+fn observation_basis<'b>(
+    problem: &'b Problem,
+    i: usize,
+    xbar: f64,
+    ybar: f64,
+    local: &'b mut [(f64, f64); MAX_IMAGE_GLOBALS],
+) -> &'b [(f64, f64)] {
+    if let Some(basis) = problem.observation_basis(i) {
+        return basis;
+    }
+    let k = problem.self_calibration.len();
+    problem.self_calibration.basis(xbar, ybar, &mut local[..k]);
+    &local[..k]
+}
+
+/// (Δx, Δy) = Σ pₖ fₖ, summed in the order of `SelfCalibrationModel::correction`.
+fn correction(basis: &[(f64, f64)], values: &[f64]) -> (f64, f64) {
+    let (mut dx, mut dy) = (0.0, 0.0);
+    for ((fx, fy), value) in basis.iter().zip(values) {
+        dx += value * fx;
+        dy += value * fy;
+    }
+    (dx, dy)
+}
+
 /// Linearises image observation `i` at `state` (`frames` from [`frames`] at the same state).
 pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -> ImageRow {
     let flight = problem.flight;
@@ -115,21 +142,10 @@ pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -
     let pp = cam.principal_point_mm;
     let xbar = obs.xy_mm[0] - pp[0];
     let ybar = obs.xy_mm[1] - pp[1];
-    // The self-calibration basis once, for both the correction (summed in the order of
-    // `SelfCalibrationModel::correction`) and the Jacobian columns.
-    let k = problem.self_calibration.len();
-    let mut basis = [(0.0, 0.0); MAX_IMAGE_GLOBALS];
-    let (mut dx, mut dy) = (0.0, 0.0);
-    if k > 0 {
-        problem.self_calibration.basis(xbar, ybar, &mut basis[..k]);
-        for ((fx, fy), value) in basis[..k]
-            .iter()
-            .zip(state.self_calibration_values(problem))
-        {
-            dx += value * fx;
-            dy += value * fy;
-        }
-    }
+    // The self-calibration basis once, for both the correction and the Jacobian columns.
+    let mut local = [(0.0, 0.0); MAX_IMAGE_GLOBALS];
+    let basis = observation_basis(problem, i, xbar, ybar, &mut local);
+    let (dx, dy) = correction(basis, state.self_calibration_values(problem));
     let model = Vector2::new(
         pp[0] - c * uvw.x / uvw.z + dx,
         pp[1] - c * uvw.y / uvw.z + dy,
@@ -158,8 +174,8 @@ pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -
             n += 1;
         }
     }
-    if k > 0 {
-        for (t, (fx, fy)) in basis[..k].iter().enumerate() {
+    if !basis.is_empty() {
+        for (t, (fx, fy)) in basis.iter().enumerate() {
             j_globals[n] = (
                 problem.self_calibration_start + t,
                 Vector2::new(*fx, *fy) * scale,
@@ -322,15 +338,15 @@ pub fn image_residual(
         r_cam[obs.exposure].transpose() * (state.points[obs.point] - state.centres[obs.exposure]);
     let c = cam.focal_length_mm;
     let pp = cam.principal_point_mm;
-    let (dx, dy) = if problem.self_calibration.is_empty() {
-        (0.0, 0.0)
-    } else {
-        problem.self_calibration.correction(
-            obs.xy_mm[0] - pp[0],
-            obs.xy_mm[1] - pp[1],
-            state.self_calibration_values(problem),
-        )
-    };
+    let mut local = [(0.0, 0.0); MAX_IMAGE_GLOBALS];
+    let basis = observation_basis(
+        problem,
+        i,
+        obs.xy_mm[0] - pp[0],
+        obs.xy_mm[1] - pp[1],
+        &mut local,
+    );
+    let (dx, dy) = correction(basis, state.self_calibration_values(problem));
     let model = Vector2::new(
         pp[0] - c * uvw.x / uvw.z + dx,
         pp[1] - c * uvw.y / uvw.z + dy,

@@ -112,7 +112,15 @@ pub struct Problem<'a> {
     pub point_observations: Vec<Vec<usize>>,
     /// Variance factors (σ² scale) per group: image, GNSS, INS, control.
     pub variance_factors: [f64; 4],
+    /// The self-calibration basis of every image observation (row-major, one run of
+    /// `self_calibration.len()` per observation): it depends on the measured coordinates only,
+    /// so it is evaluated once instead of in every linearisation. Empty where it would exceed
+    /// [`BASIS_CACHE_MAX`] entries (then computed on the fly).
+    pub self_calibration_basis: Vec<(f64, f64)>,
 }
+
+/// Largest cached self-calibration basis (entries of 16 bytes: 16 MB).
+pub const BASIS_CACHE_MAX: usize = 1 << 20;
 
 pub const GROUP_IMAGE: usize = 0;
 pub const GROUP_GNSS: usize = 1;
@@ -276,6 +284,17 @@ impl<'a> Problem<'a> {
             flight.camera.focal_length_mm,
             flight.camera.ebner_b_mm,
         );
+        let k = self_calibration.len();
+        let self_calibration_basis = if k > 0 && flight.observations.len() * k <= BASIS_CACHE_MAX {
+            let pp = flight.camera.principal_point_mm;
+            let mut basis = vec![(0.0, 0.0); flight.observations.len() * k];
+            for (o, out) in flight.observations.iter().zip(basis.chunks_exact_mut(k)) {
+                self_calibration.basis(o.xy_mm[0] - pp[0], o.xy_mm[1] - pp[1], out);
+            }
+            basis
+        } else {
+            Vec::new()
+        };
         let self_calibration_start = globals.len();
         for (k, term) in self_calibration.terms.iter().enumerate() {
             push(
@@ -316,6 +335,7 @@ impl<'a> Problem<'a> {
             removed: vec![false; flight.observations.len()],
             point_observations,
             variance_factors: [1.0; 4],
+            self_calibration_basis,
         }
     }
 
@@ -344,6 +364,12 @@ impl<'a> Problem<'a> {
             })
             .collect();
         (cols, next)
+    }
+
+    /// The cached self-calibration basis of image observation `i`, if cached.
+    pub fn observation_basis(&self, i: usize) -> Option<&[(f64, f64)]> {
+        let k = self.self_calibration.len();
+        self.self_calibration_basis.get(i * k..(i + 1) * k)
     }
 
     /// Does point `j` take part (has at least one kept image observation)?
