@@ -125,7 +125,7 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
     let pattern = covisibility_pattern(problem);
     let max_iterations = problem.flight.options.max_iterations;
     let mut state = initial;
-    let mut lambda = 0.0;
+    let mut lambda: f64 = 0.0;
     let mut history = Vec::new();
     let mut iterations = 0;
     let (mut sys, mut points, mut current) = assemble(problem, &state, &pattern, 0.0);
@@ -148,7 +148,22 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
         let dp = back_substitute(&points, &dc, problem.flight.exposures.len());
         let step = scaled_step(&sys, &points, &dc, &dp);
         let candidate = apply(problem, &state, &dc, &dp);
-        let new_cost = cost(problem, &candidate);
+        // A step that cannot converge by size needs the normal equations at the candidate if it
+        // is accepted: linearise there right away (with the damping an acceptance leads to)
+        // and take vᵀPv from that assembly instead of evaluating the residuals twice.
+        let mut linearised_candidate = None;
+        let new_cost = if step >= STEP_TOLERANCE {
+            let lambda_accepted = if lambda > 0.0 {
+                (lambda / 10.0).max(1e-9)
+            } else {
+                0.0
+            };
+            let (s, p, c) = assemble(problem, &candidate, &pattern, lambda_accepted);
+            linearised_candidate = Some((s, p));
+            c
+        } else {
+            cost(problem, &candidate)
+        };
         let accepted = new_cost.is_finite() && new_cost <= current * (1.0 + 1e-12);
         history.push(IterationRecord {
             iteration: iterations,
@@ -192,12 +207,15 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
             // negligible step earlier) serve the statistics; vᵀPv is the one at `state`.
             break;
         }
-        let (s, p, c) = assemble(
-            problem,
-            &state,
-            &pattern,
-            if converged { 0.0 } else { lambda },
-        );
+        let (s, p, c) = match linearised_candidate {
+            Some((s, p)) if accepted && !converged => (s, p, new_cost),
+            _ => assemble(
+                problem,
+                &state,
+                &pattern,
+                if converged { 0.0 } else { lambda },
+            ),
+        };
         (sys, points) = (s, p);
         if !converged {
             current = c;
