@@ -192,6 +192,25 @@ pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -
     }
 }
 
+/// How many rows [`prior_rows`] yields (for the redundancy, without linearising them).
+pub fn prior_count(problem: &Problem) -> usize {
+    let flight = problem.flight;
+    let mut n = 0;
+    if problem.uses_gnss_ins() {
+        for exp in &flight.exposures {
+            n += usize::from(exp.position.is_some()) + usize::from(exp.attitude_rad.is_some());
+        }
+    }
+    n + flight
+        .points
+        .iter()
+        .enumerate()
+        .filter(|(j, p)| {
+            p.is_control() && problem.point_active(*j) && p.xyz.is_some() && p.sigma_m.is_some()
+        })
+        .count()
+}
+
 /// All GNSS, INS and control observations, linearised.
 pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
     let flight = problem.flight;

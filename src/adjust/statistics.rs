@@ -5,7 +5,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::evaluate::{PriorRow, State, frames, image_row, prior_rows};
+use super::evaluate::{PriorRow, State, frames, image_row, prior_count, prior_rows};
 use super::problem::{GROUP_IMAGE, Problem};
 use super::reduced_factor::CameraCofactors;
 use super::schur::PointBlock;
@@ -19,6 +19,49 @@ pub struct Cofactors {
     pub points: Vec<Option<Matrix3<f64>>>,
 }
 
+/// The up to three rows of one observation (2 for image, 3 for priors), stored inline.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Rows {
+    len: usize,
+    x: [f64; 3],
+}
+
+impl Rows {
+    /// The first `values.len()` (at most 3) rows.
+    pub fn new(values: &[f64]) -> Self {
+        let mut x = [0.0; 3];
+        let len = values.len().min(3);
+        x[..len].copy_from_slice(&values[..len]);
+        Self { len, x }
+    }
+}
+
+impl std::ops::Deref for Rows {
+    type Target = [f64];
+
+    fn deref(&self) -> &[f64] {
+        &self.x[..self.len]
+    }
+}
+
+impl<'a> IntoIterator for &'a Rows {
+    type Item = &'a f64;
+    type IntoIter = std::slice::Iter<'a, f64>;
+
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl IntoIterator for Rows {
+    type Item = f64;
+    type IntoIter = std::iter::Take<std::array::IntoIter<f64, 3>>;
+
+    fn into_iter(self) -> Self::IntoIter {
+        self.x.into_iter().take(self.len)
+    }
+}
+
 /// A whitened residual with its redundancy number.
 #[derive(Debug, Clone)]
 pub struct ObservationStatistic {
@@ -27,25 +70,25 @@ pub struct ObservationStatistic {
     pub observation: Option<usize>,
     pub point: Option<usize>,
     /// Whitened residuals v/σ (2 for image, 3 for priors).
-    pub v: Vec<f64>,
-    pub redundancy: Vec<f64>,
+    pub v: Rows,
+    pub redundancy: Rows,
 }
 
 impl ObservationStatistic {
     /// Normalized residuals wᵢ = (vᵢ/σᵢ)/√rᵢ.
-    pub fn normalized(&self) -> Vec<f64> {
-        self.v
-            .iter()
-            .zip(&self.redundancy)
-            .map(|(v, r)| if *r > 1e-10 { v / r.sqrt() } else { 0.0 })
-            .collect()
+    pub fn normalized(&self) -> Rows {
+        let mut w = [0.0; 3];
+        for (k, (v, r)) in self.v.iter().zip(self.redundancy.iter()).enumerate() {
+            w[k] = if *r > 1e-10 { v / r.sqrt() } else { 0.0 };
+        }
+        Rows::new(&w[..self.v.len()])
     }
 }
 
 /// Rows of observations minus unknowns.
 pub fn redundancy(problem: &Problem, solution: &Solution) -> i64 {
     let image = problem.removed.iter().filter(|r| !**r).count() as i64 * 2;
-    let priors = prior_rows(problem, &solution.state).len() as i64 * 3;
+    let priors = prior_count(problem) as i64 * 3;
     let points = solution.points.iter().flatten().count() as i64 * 3;
     image + priors - solution.system.dimension() as i64 - points
 }
@@ -200,8 +243,8 @@ pub fn point_statistics(
                 group: GROUP_IMAGE,
                 observation: Some(i),
                 point: Some(j),
-                v: vec![row.r.x, row.r.y],
-                redundancy: vec![1.0 - d[0], 1.0 - d[1]],
+                v: Rows::new(&[row.r.x, row.r.y]),
+                redundancy: Rows::new(&[1.0 - d[0], 1.0 - d[1]]),
             });
         }
     }
@@ -245,8 +288,8 @@ fn prior_statistic(
         group: row.group,
         observation: None,
         point: row.point,
-        v: row.r.iter().copied().collect(),
-        redundancy: (0..3).map(|a| 1.0 - m[(a, a)]).collect(),
+        v: Rows::new(row.r.as_slice()),
+        redundancy: Rows::new(&[0, 1, 2].map(|a| 1.0 - m[(a, a)])),
     }
 }
 
