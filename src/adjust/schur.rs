@@ -14,7 +14,9 @@ use std::sync::Arc;
 
 use rustc_hash::FxHashMap;
 
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Matrix6x3, RowVector3, Vector3};
+use nalgebra::{
+    DMatrix, DVector, Matrix2x3, Matrix2x6, Matrix3, Matrix6, Matrix6x3, RowVector3, Vector3,
+};
 
 use super::evaluate::{MAX_IMAGE_GLOBALS, State, frames, image_row, prior_rows};
 use super::problem::Problem;
@@ -265,6 +267,10 @@ pub fn assemble(
     let mut rhs_q = vec![0.0; ka];
     let (mut gx, mut gy) = ([0.0; MAX_IMAGE_GLOBALS], [0.0; MAX_IMAGE_GLOBALS]);
     let mut blocks: Vec<Option<PointBlock>> = vec![None; n_points];
+    // The point's rows (exposure, J_e, J_p) and their image-global columns, kept for the
+    // border pass below.
+    let mut point_rows: Vec<(usize, Matrix2x6<f64>, Matrix2x3<f64>)> = Vec::new();
+    let (mut gxs, mut gys) = (Vec::new(), Vec::new());
     for j in 0..n_points {
         let kept = pattern.point_observations(j);
         if kept.is_empty() {
@@ -273,6 +279,9 @@ pub fn assemble(
         let mut w_exposures = Vec::with_capacity(kept.len());
         // W_gj by slot, one run per point coordinate.
         let mut wg = [[0.0; MAX_IMAGE_GLOBALS]; 3];
+        point_rows.clear();
+        gxs.clear();
+        gys.clear();
         for &i in kept {
             let row = image_row(problem, state, &frames, i);
             cost += row.r.norm_squared();
@@ -297,13 +306,43 @@ pub fn assemble(
             for q in 0..ka {
                 axpy2(&mut gg[q * ka..q * ka + q + 1], gx[q], gx, gy[q], gy);
             }
-            for a in 0..6 {
-                let run = &mut border_q[(6 * e + a) * ka..(6 * e + a + 1) * ka];
-                axpy2(run, je[(0, a)], gx, je[(1, a)], gy);
-            }
             axpy2(&mut rhs_q, -row.r.x, gx, -row.r.y, gy);
             for (p, w) in wg.iter_mut().enumerate() {
                 axpy2(&mut w[..ka], jp[(0, p)], gx, jp[(1, p)], gy);
+            }
+            point_rows.push((e, *je, *jp));
+            gxs.extend_from_slice(gx);
+            gys.extend_from_slice(gy);
+        }
+        if ka > 0 {
+            // Border: each row's own term and its share of the point's elimination together,
+            // J_eᵀ J_g − W_e V⁻¹ W_gᵀ = J_eᵀ (J_g − J_p Y_gᵀ) with Y_g = W_g V⁻¹ (damped V).
+            let mut vd = v[j];
+            for a in 0..3 {
+                vd[(a, a)] *= 1.0 + lambda;
+            }
+            let mut y = [[0.0; MAX_IMAGE_GLOBALS]; 3];
+            if let Some(v_inv) = vd.try_inverse() {
+                for q in 0..ka {
+                    let yq = RowVector3::new(wg[0][q], wg[1][q], wg[2][q]) * v_inv;
+                    for p in 0..3 {
+                        y[p][q] = yq[p];
+                    }
+                }
+            }
+            let (mut hx, mut hy) = ([0.0; MAX_IMAGE_GLOBALS], [0.0; MAX_IMAGE_GLOBALS]);
+            for (k, (e, je, jp)) in point_rows.iter().enumerate() {
+                let (gx, gy) = (&gxs[k * ka..(k + 1) * ka], &gys[k * ka..(k + 1) * ka]);
+                for q in 0..ka {
+                    hx[q] = gx[q]
+                        - (jp[(0, 0)] * y[0][q] + jp[(0, 1)] * y[1][q] + jp[(0, 2)] * y[2][q]);
+                    hy[q] = gy[q]
+                        - (jp[(1, 0)] * y[0][q] + jp[(1, 1)] * y[1][q] + jp[(1, 2)] * y[2][q]);
+                }
+                for a in 0..6 {
+                    let run = &mut border_q[(6 * e + a) * ka..(6 * e + a + 1) * ka];
+                    axpy2(run, je[(0, a)], &hx, je[(1, a)], &hy);
+                }
             }
         }
         let w_globals = (0..ka)
@@ -363,14 +402,7 @@ pub fn assemble(
         {
             for (_, w2) in &block.w_exposures[..=a] {
                 let Some(slot) = slots.next() else { break };
-                // Subtracting (rather than adding a negated product) keeps nalgebra's
-                // element-wise negation out of the hot loop; a + (−m) = a − m exactly.
-                let m = y1 * w2.transpose();
-                if slot.transposed {
-                    sys.blocks[slot.block] -= m.transpose();
-                } else {
-                    sys.blocks[slot.block] -= m;
-                }
+                sub_outer(&mut sys.blocks[slot.block], y1, w2, slot.transposed);
             }
             let r = y1 * block.bp;
             for t in 0..6 {
@@ -388,12 +420,6 @@ pub fn assemble(
             }
         }
         let (y0, y1, y2) = (&yg[0][..ka], &yg[1][..ka], &yg[2][..ka]);
-        for (e, w) in &block.w_exposures {
-            for a in 0..6 {
-                let run = &mut border_q[(6 * e + a) * ka..(6 * e + a + 1) * ka];
-                axpy3_sub(run, w[(a, 0)], y0, w[(a, 1)], y1, w[(a, 2)], y2);
-            }
-        }
         let (w0, w1, w2) = (&wgs[0][..ka], &wgs[1][..ka], &wgs[2][..ka]);
         for q in 0..ka {
             let run = &mut gq[q * ka..q * ka + q + 1];
@@ -415,6 +441,24 @@ pub fn assemble(
         }
     }
     (sys, blocks, cost)
+}
+
+/// `block −= Y·Wᵀ` (or its transpose) for 6×3 `y`, `w`: written out because nalgebra's generic
+/// fixed-size product (and its element-wise negation) is far slower in this innermost loop.
+#[inline(always)]
+fn sub_outer(block: &mut Matrix6<f64>, y: &Matrix6x3<f64>, w: &Matrix6x3<f64>, transposed: bool) {
+    let dst = block.as_mut_slice();
+    let (y, w) = (y.as_slice(), w.as_slice());
+    let (a, b) = if transposed { (w, y) } else { (y, w) };
+    // Column c of A·Bᵀ is Σ_p A[:, p]·B[c, p]; stored at column c (or row c if transposed,
+    // which is column c of (A·Bᵀ)ᵀ = B·Aᵀ: the same loop with the roles swapped).
+    for c in 0..6 {
+        let (b0, b1, b2) = (b[c], b[6 + c], b[12 + c]);
+        let col = &mut dst[6 * c..6 * c + 6];
+        for r in 0..6 {
+            col[r] -= a[r] * b0 + a[6 + r] * b1 + a[12 + r] * b2;
+        }
+    }
 }
 
 /// Adds the lower triangle of the slot matrix `m` (ka × ka, row-major) at columns `cols`
