@@ -218,17 +218,22 @@ impl SpdSolver {
                 self.scale[j] = 0.0;
             }
         }
-        for j in 0..self.pattern.dim() {
-            for k in col_ptr[j]..col_ptr[j + 1] {
-                self.scaled[k] = values[k] * self.scale[row_idx[k]] * self.scale[j];
-            }
-        }
-        for &j in &nonpositive {
-            self.scaled[col_ptr[j]] = 1.0;
-        }
         let failed = match &mut self.backend {
-            Backend::Dense(dense) => dense.factor(&self.pattern, &self.scaled, tolerance)?,
-            Backend::Sparse(sparse) => sparse.factor(&self.pattern, &self.scaled, tolerance)?,
+            // The dense backend scales while copying into its buffer.
+            Backend::Dense(dense) => {
+                dense.factor_scaled(&self.pattern, values, &self.scale, &nonpositive, tolerance)?
+            }
+            Backend::Sparse(sparse) => {
+                for j in 0..self.pattern.dim() {
+                    for k in col_ptr[j]..col_ptr[j + 1] {
+                        self.scaled[k] = values[k] * self.scale[row_idx[k]] * self.scale[j];
+                    }
+                }
+                for &j in &nonpositive {
+                    self.scaled[col_ptr[j]] = 1.0;
+                }
+                sparse.factor(&self.pattern, &self.scaled, tolerance)?
+            }
         };
         if failed.is_empty() && nonpositive.is_empty() {
             self.factored = true;

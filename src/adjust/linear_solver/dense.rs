@@ -30,20 +30,36 @@ impl DenseCholesky {
         }
     }
 
-    /// Factors the scaled matrix given by `values` on `pattern`. Returns the columns whose pivot
-    /// fell below `tolerance` (relative, as the diagonal is 1), in elimination order.
-    pub(super) fn factor(
+    /// Factors the Jacobi-scaled matrix `values[k]·scale[row]·scale[col]` on `pattern` (unit
+    /// diagonal at the `unit_columns`, whose scale is 0). Returns the columns whose pivot fell
+    /// below `tolerance` (relative, as the diagonal is 1), in elimination order.
+    pub(super) fn factor_scaled(
         &mut self,
         pattern: &SparsePattern,
         values: &[f64],
+        scale: &[f64],
+        unit_columns: &[usize],
         tolerance: f64,
     ) -> Result<Vec<usize>, LinearSolverError> {
         let n = pattern.dim();
-        self.factor.fill(0.0);
+        let row_idx = pattern.row_idx();
+        // Only the lower triangle is read by the factorisation: clear and fill it per column.
         for j in 0..n {
+            let column = self.factor.col_mut(j).try_as_col_major_mut().ok_or(
+                LinearSolverError::Internal {
+                    message: "dense factor buffer is not column-major".into(),
+                },
+            )?;
+            let column = column.as_slice_mut();
+            column[j..].iter_mut().for_each(|x| *x = 0.0);
+            let sj = scale[j];
             for k in pattern.column_slots(j) {
-                self.factor[(pattern.row_idx()[k], j)] = values[k];
+                let i = row_idx[k];
+                column[i] = values[k] * scale[i] * sj;
             }
+        }
+        for &j in unit_columns {
+            self.factor[(j, j)] = 1.0;
         }
         llt::factor::cholesky_in_place(
             self.factor.as_mut(),
