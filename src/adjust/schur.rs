@@ -199,14 +199,48 @@ fn axpy3_sub(dst: &mut [f64], a: f64, x: &[f64], b: f64, y: &[f64], c: f64, z: &
     }
 }
 
+/// What [`assemble`] returns: the reduced system, the per-point blocks and vᵀPv.
+type Assembled = (ReducedSystem, Vec<Option<PointBlock>>, f64);
+
 /// Linearises everything at `state`, applies LM damping `lambda` (N_ii·(1+λ)) and eliminates
 /// the points. Returns the reduced system, the per-point blocks and vᵀPv at `state`.
+///
+/// On x86-64 CPUs with AVX2 the same code runs compiled for 4-wide vectors (no FMA, so the
+/// results are bitwise those of the baseline build).
 pub fn assemble(
     problem: &Problem,
     state: &State,
     pattern: &Arc<Pattern>,
     lambda: f64,
-) -> (ReducedSystem, Vec<Option<PointBlock>>, f64) {
+) -> Assembled {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available on this CPU (checked just above).
+            return unsafe { assemble_avx2(problem, state, pattern, lambda) };
+        }
+    }
+    assemble_generic(problem, state, pattern, lambda)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn assemble_avx2(
+    problem: &Problem,
+    state: &State,
+    pattern: &Arc<Pattern>,
+    lambda: f64,
+) -> Assembled {
+    assemble_generic(problem, state, pattern, lambda)
+}
+
+#[inline(always)]
+fn assemble_generic(
+    problem: &Problem,
+    state: &State,
+    pattern: &Arc<Pattern>,
+    lambda: f64,
+) -> Assembled {
     let n_exp = problem.flight.exposures.len();
     let (cols, n_glob) = problem.active_columns();
     let m6 = 6 * n_exp;
