@@ -166,19 +166,34 @@ pub fn point_statistics(
     let mut t = Vec::new();
     let mut qpc: Vec<Vector3<f64>> = Vec::new();
     let mut jc = vec![[0.0; 2]; ne];
+    let dense = match &camera {
+        CameraCofactors::Dense(m) => Some((m.as_slice(), m.nrows())),
+        CameraCofactors::Pattern { .. } => None,
+    };
     let mut local = vec![0usize; ne];
     for (j, block) in solution.points.iter().enumerate() {
         let Some(block) = block else { continue };
         let cols = point_columns(block, m6);
         // T = Wᵀ Q_cc restricted to the point's columns (3 × nc).
         t.clear();
-        t.extend(cols.iter().map(|(cb, _)| {
-            let mut s = Vector3::zeros();
-            for (ca, wa) in &cols {
-                s += wa.transpose() * qc[(*ca, *cb)];
-            }
-            s
-        }));
+        match dense {
+            // Straight from the columns of the dense Q_cc (same sums, no per-entry dispatch).
+            Some((q, n)) => t.extend(cols.iter().map(|(cb, _)| {
+                let column = &q[cb * n..(cb + 1) * n];
+                let mut s = Vector3::zeros();
+                for (ca, wa) in &cols {
+                    s += wa.transpose() * column[*ca];
+                }
+                s
+            })),
+            None => t.extend(cols.iter().map(|(cb, _)| {
+                let mut s = Vector3::zeros();
+                for (ca, wa) in &cols {
+                    s += wa.transpose() * qc[(*ca, *cb)];
+                }
+                s
+            })),
+        }
         let mut z = Matrix3::zeros();
         for (tb, (_, wb)) in t.iter().zip(&cols) {
             z += wb.transpose() * tb.transpose();
