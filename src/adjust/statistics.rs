@@ -240,9 +240,14 @@ pub fn point_statistics(
             let mut d = [0.0; 2];
             for (b, jb) in jc.iter().enumerate() {
                 let column = &qe[b * ne..(b + 1) * ne];
+                // Both rows in one pass (each sum in the same order as a separate one).
+                let mut u = [0.0; 2];
+                for (ja, q) in jc.iter().zip(column) {
+                    u[0] += ja[0] * q;
+                    u[1] += ja[1] * q;
+                }
                 for r in 0..2 {
-                    let u: f64 = jc.iter().zip(column).map(|(ja, q)| ja[r] * q).sum();
-                    d[r] += u * jb[r];
+                    d[r] += u[r] * jb[r];
                 }
                 // Cross term Jc Qcp Jpᵀ, twice (both triangles of the symmetric product).
                 let q_pb = qpc[local[b]];
