@@ -269,6 +269,11 @@ pub fn lever_arm(a: &Adjusted) -> Option<LeverArm> {
 
 fn correlation(a: &Adjusted, g1: usize, g2: usize) -> Option<f64> {
     let (cols, _) = a.problem.active_columns();
+    correlation_in(a, &cols, g1, g2)
+}
+
+/// Correlation of globals `g1`, `g2` given the active columns `cols`.
+fn correlation_in(a: &Adjusted, cols: &[Option<usize>], g1: usize, g2: usize) -> Option<f64> {
     let n6 = a.n6();
     let (c1, c2) = (cols[g1]?, cols[g2]?);
     let q = &a.q.camera;
@@ -287,7 +292,7 @@ pub fn calibration_correlation(a: &Adjusted) -> CalibrationCorrelation {
         .iter()
         .map(|g1| {
             idx.iter()
-                .map(|g2| correlation(a, *g1, *g2).unwrap_or(0.0))
+                .map(|g2| correlation_in(a, &cols, *g1, *g2).unwrap_or(0.0))
                 .collect()
         })
         .collect();
@@ -373,6 +378,8 @@ pub fn exposures(a: &Adjusted) -> Vec<ExposureResult> {
             let body = a.state.body[e];
             let cam = |body: [f64; 3], bore: [f64; 3]| angles(&(rotation(body) * rotation(bore)));
             let att = cam(body, bore);
+            // One side of each difference keeps its unperturbed rotation.
+            let (r_body, r_bore) = (rotation(body), rotation(bore));
             // Numerical 3×6 Jacobian of the camera angles w.r.t. (body, boresight).
             let mut jac = DMatrix::zeros(3, 6);
             let h = 1e-7;
@@ -385,7 +392,17 @@ pub fn exposures(a: &Adjusted) -> Vec<ExposureResult> {
                     r1[k - 3] += h;
                     r2[k - 3] -= h;
                 }
-                let (f1, f2) = (cam(b1, r1), cam(b2, r2));
+                let (f1, f2) = if k < 3 {
+                    (
+                        angles(&(rotation(b1) * r_bore)),
+                        angles(&(rotation(b2) * r_bore)),
+                    )
+                } else {
+                    (
+                        angles(&(r_body * rotation(r1))),
+                        angles(&(r_body * rotation(r2))),
+                    )
+                };
                 for i in 0..3 {
                     jac[(i, k)] = super::rotation::angle_difference(f1[i], f2[i]) / (2.0 * h);
                 }
