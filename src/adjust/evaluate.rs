@@ -106,12 +106,13 @@ fn observation_basis<'b>(
     i: usize,
     xbar: f64,
     ybar: f64,
-    local: &'b mut [(f64, f64); MAX_IMAGE_GLOBALS],
+    local: &'b mut Option<[(f64, f64); MAX_IMAGE_GLOBALS]>,
 ) -> &'b [(f64, f64)] {
     if let Some(basis) = problem.observation_basis(i) {
         return basis;
     }
     let k = problem.self_calibration.len();
+    let local = local.insert([(0.0, 0.0); MAX_IMAGE_GLOBALS]);
     problem.self_calibration.basis(xbar, ybar, &mut local[..k]);
     &local[..k]
 }
@@ -127,6 +128,7 @@ fn correction(basis: &[(f64, f64)], values: &[f64]) -> (f64, f64) {
 }
 
 /// Linearises image observation `i` at `state` (`frames` from [`frames`] at the same state).
+#[inline]
 pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -> ImageRow {
     let flight = problem.flight;
     let obs = &flight.observations[i];
@@ -143,7 +145,7 @@ pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -
     let xbar = obs.xy_mm[0] - pp[0];
     let ybar = obs.xy_mm[1] - pp[1];
     // The self-calibration basis once, for both the correction and the Jacobian columns.
-    let mut local = [(0.0, 0.0); MAX_IMAGE_GLOBALS];
+    let mut local = None;
     let basis = observation_basis(problem, i, xbar, ybar, &mut local);
     let (dx, dy) = correction(basis, state.self_calibration_values(problem));
     let model = Vector2::new(
@@ -357,7 +359,7 @@ pub fn image_residual(
         r_cam[obs.exposure].transpose() * (state.points[obs.point] - state.centres[obs.exposure]);
     let c = cam.focal_length_mm;
     let pp = cam.principal_point_mm;
-    let mut local = [(0.0, 0.0); MAX_IMAGE_GLOBALS];
+    let mut local = None;
     let basis = observation_basis(
         problem,
         i,
