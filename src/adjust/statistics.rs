@@ -88,6 +88,10 @@ impl ObservationStatistic {
 /// Rows of observations minus unknowns.
 pub fn redundancy(problem: &Problem, solution: &Solution) -> i64 {
     let image = problem.removed.iter().filter(|r| !**r).count() as i64 * 2;
+    debug_assert_eq!(
+        prior_count(problem),
+        prior_rows(problem, &solution.state).len()
+    );
     let priors = prior_count(problem) as i64 * 3;
     let points = solution.points.iter().flatten().count() as i64 * 3;
     image + priors - solution.system.dimension() as i64 - points
