@@ -22,9 +22,18 @@ pub struct Adjusted<'p, 'f> {
     pub q: &'p Cofactors,
     pub stats: &'p [ObservationStatistic],
     pub sigma0: f64,
-    pub redundancy: i64,
     /// Parameters eliminated as insignificant: global index → (value, σ, t) when eliminated.
     pub eliminated: &'p [(usize, f64, f64, f64)],
+    /// [`t_quantile`] at the flight's significance level and this redundancy.
+    pub t_crit: f64,
+}
+
+/// Two-sided Student t quantile t(1 − α/2, r) for the parameter tests (r at least 1).
+pub fn t_quantile(level: f64, redundancy: i64) -> f64 {
+    let dof = redundancy.max(1) as f64;
+    StudentsT::new(0.0, 1.0, dof)
+        .map(|t| t.inverse_cdf(1.0 - level / 2.0))
+        .unwrap_or(1.96)
 }
 
 impl Adjusted<'_, '_> {
@@ -45,11 +54,7 @@ impl Adjusted<'_, '_> {
 
     /// t quantile for the parameter tests.
     pub fn t_critical(&self) -> f64 {
-        let level = self.problem.flight.options.significance_level;
-        let dof = self.redundancy.max(1) as f64;
-        StudentsT::new(0.0, 1.0, dof)
-            .map(|t| t.inverse_cdf(1.0 - level / 2.0))
-            .unwrap_or(1.96)
+        self.t_crit
     }
 
     fn tested(&self, g: usize, unit: f64) -> TestedEstimate {
@@ -264,6 +269,11 @@ pub fn lever_arm(a: &Adjusted) -> Option<LeverArm> {
 
 fn correlation(a: &Adjusted, g1: usize, g2: usize) -> Option<f64> {
     let (cols, _) = a.problem.active_columns();
+    correlation_in(a, &cols, g1, g2)
+}
+
+/// Correlation of globals `g1`, `g2` given the active columns `cols`.
+fn correlation_in(a: &Adjusted, cols: &[Option<usize>], g1: usize, g2: usize) -> Option<f64> {
     let n6 = a.n6();
     let (c1, c2) = (cols[g1]?, cols[g2]?);
     let q = &a.q.camera;
@@ -282,7 +292,7 @@ pub fn calibration_correlation(a: &Adjusted) -> CalibrationCorrelation {
         .iter()
         .map(|g1| {
             idx.iter()
-                .map(|g2| correlation(a, *g1, *g2).unwrap_or(0.0))
+                .map(|g2| correlation_in(a, &cols, *g1, *g2).unwrap_or(0.0))
                 .collect()
         })
         .collect();
@@ -368,6 +378,8 @@ pub fn exposures(a: &Adjusted) -> Vec<ExposureResult> {
             let body = a.state.body[e];
             let cam = |body: [f64; 3], bore: [f64; 3]| angles(&(rotation(body) * rotation(bore)));
             let att = cam(body, bore);
+            // One side of each difference keeps its unperturbed rotation.
+            let (r_body, r_bore) = (rotation(body), rotation(bore));
             // Numerical 3×6 Jacobian of the camera angles w.r.t. (body, boresight).
             let mut jac = DMatrix::zeros(3, 6);
             let h = 1e-7;
@@ -380,7 +392,17 @@ pub fn exposures(a: &Adjusted) -> Vec<ExposureResult> {
                     r1[k - 3] += h;
                     r2[k - 3] -= h;
                 }
-                let (f1, f2) = (cam(b1, r1), cam(b2, r2));
+                let (f1, f2) = if k < 3 {
+                    (
+                        angles(&(rotation(b1) * r_bore)),
+                        angles(&(rotation(b2) * r_bore)),
+                    )
+                } else {
+                    (
+                        angles(&(r_body * rotation(r1))),
+                        angles(&(r_body * rotation(r2))),
+                    )
+                };
                 for i in 0..3 {
                     jac[(i, k)] = super::rotation::angle_difference(f1[i], f2[i]) / (2.0 * h);
                 }
