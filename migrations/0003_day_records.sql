@@ -55,3 +55,8 @@ create trigger events_insert after insert on events begin
     insert into stability_versions (installation, version) values (new.installation, 1)
     on conflict (installation) do update set version = version + 1;
 end;
+-- The installation's settings say what the recommendation includes.
+create trigger installations_update after update on installations begin
+    insert into stability_versions (installation, version) values (new.name, 1)
+    on conflict (installation) do update set version = version + 1;
+end;

@@ -68,6 +68,8 @@ pub async fn put_installation(
     }
     let settings: InstallationSettings = decode(&body)?;
     check_settings(&settings)?;
+    // The settings decide what the recommendation includes: refresh it after the write.
+    let _change = state.forecasts.change(&name);
     let stored = state
         .store
         .put_installation(&name, &settings)

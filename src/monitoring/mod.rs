@@ -33,6 +33,8 @@ pub struct Inputs {
     pub unit: AngleUnit,
     /// The sigmas and options its documents are parsed with.
     pub defaults: FlightDefaults,
+    /// The installation asks for the mean vertical offset in the recommendation.
+    pub recommend_vertical_offset: bool,
 }
 
 /// Reads an installation's inputs; `None` where it does not exist.
@@ -64,6 +66,7 @@ pub async fn load(
             .collect(),
         unit,
         defaults: stored.settings.flight_defaults(service_defaults),
+        recommend_vertical_offset: stored.settings.recommend_vertical_offset,
     }))
 }
 
@@ -80,6 +83,7 @@ impl Inputs {
             angle_unit: self.unit,
             from,
             to,
+            recommend_vertical_offset: self.recommend_vertical_offset,
             ..Default::default()
         };
         if let Some(w) = window_days {

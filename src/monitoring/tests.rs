@@ -325,3 +325,38 @@ async fn the_report_cache_follows_every_write_through_the_stability_version() {
             .any(|d| d.dg_forecast_rms_m.is_some())
     );
 }
+
+#[tokio::test]
+async fn an_installation_that_asks_gets_the_mean_vertical_offset_recommended() {
+    use super::{ReportCache, ReportQuery};
+
+    let (store, _dir) = temp_store().await;
+    store_days(&store, 4).await;
+    let defaults = FlightDefaults::default();
+    let cache = ReportCache::default();
+    let report = async || {
+        cache
+            .report(&store, INSTALLATION, &defaults, ReportQuery::default())
+            .await
+            .unwrap()
+            .unwrap()
+    };
+    assert!(report().await.recommended.vertical_offset_m.is_none());
+    let mut settings = store
+        .get_installation(INSTALLATION)
+        .await
+        .unwrap()
+        .unwrap()
+        .settings;
+    settings.recommend_vertical_offset = true;
+    store
+        .put_installation(INSTALLATION, &settings)
+        .await
+        .unwrap();
+    // The settings change moves the version: the cached report is not served again.
+    let recommended = report().await.recommended.clone();
+    let c0 = recommended.vertical_offset_m.expect("asked for");
+    assert_eq!(c0.n, recommended.days.len());
+    // The simulator plants c0 of 12–40 cm; the mean of the days is in that range.
+    assert!((0.1..0.45).contains(&c0.value), "{c0:?}");
+}

@@ -28,6 +28,10 @@ pub struct InstallationSettings {
     /// The installation this one replaces (re-mounting the IMU starts a new installation).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub supersedes: Option<String>,
+    /// Recommend the mean vertical GNSS offset c0 beside the boresight (issue 4: "where the
+    /// user asks"), over the accepted days that resolved it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub recommend_vertical_offset: bool,
 }
 
 /// A priori sigmas of the GNSS/INS observations where an exposure gives none.
