@@ -148,13 +148,42 @@ fn brown_basis(index: usize, x: f64, y: f64, c: f64) -> (f64, f64) {
     }
 }
 
+/// A term and the labels it is a linear combination of.
+pub type Dependency = (String, Vec<String>);
+
 /// Finds additional parameters that are linear combinations of earlier ones over the image
 /// format (e.g. Ebner b1 with Brown Δc and B1): Gram–Schmidt on the basis functions sampled on
 /// a 9 × 9 grid. Returns, for each dependent term, its label and the labels it depends on.
-pub fn linear_dependencies(
-    model: &SelfCalibrationModel,
-    format_mm: [f64; 2],
-) -> Vec<(String, Vec<String>)> {
+/// Memoised per (terms, c, b, format): a service adjusts the same camera day after day.
+pub fn linear_dependencies(model: &SelfCalibrationModel, format_mm: [f64; 2]) -> Vec<Dependency> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static MEMO: OnceLock<Mutex<HashMap<String, Vec<Dependency>>>> = OnceLock::new();
+    let labels: Vec<String> = model.terms.iter().map(Term::label).collect();
+    let key = format!(
+        "{}|{:x}|{:x}|{:x}|{:x}",
+        labels.join(","),
+        model.focal_length_mm.to_bits(),
+        model.ebner_b_mm.to_bits(),
+        format_mm[0].to_bits(),
+        format_mm[1].to_bits()
+    );
+    let memo = MEMO.get_or_init(Mutex::default);
+    if let Some(found) = memo.lock().ok().and_then(|m| m.get(&key).cloned()) {
+        return found;
+    }
+    let found = gram_schmidt_dependencies(model, format_mm);
+    if let Ok(mut m) = memo.lock() {
+        // A handful of cameras per service; bounded against anything else.
+        if m.len() >= 256 {
+            m.clear();
+        }
+        m.insert(key, found.clone());
+    }
+    found
+}
+
+fn gram_schmidt_dependencies(model: &SelfCalibrationModel, format_mm: [f64; 2]) -> Vec<Dependency> {
     let n = model.len();
     if n == 0 {
         return Vec::new();
