@@ -6,6 +6,8 @@
 //!
 //! `cargo bench --bench engine` (criterion, one thread).
 
+use std::sync::OnceLock;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use dgcal::adjust::adjust;
 use dgcal::flight::{Flight, validate_document};
@@ -27,12 +29,17 @@ fn paper_block(c: &mut Criterion) {
 }
 
 fn large_block(c: &mut Criterion) {
-    let sim = block(&BlockOptions::default(), 7);
-    let flight = validate_document(&sim.document, &Default::default()).unwrap();
+    // Built on first use only, so that `--bench paper_block` neither waits for nor profiles the
+    // simulation of 388 000 observations.
+    static FLIGHT: OnceLock<Flight> = OnceLock::new();
     let mut group = c.benchmark_group("block_1000_images");
     group.sample_size(10);
     group.bench_function("to_convergence", |b| {
-        b.iter(|| dgcal::adjust::solve_only(std::hint::black_box(&flight)).unwrap())
+        let flight = FLIGHT.get_or_init(|| {
+            let sim = block(&BlockOptions::default(), 7);
+            validate_document(&sim.document, &Default::default()).unwrap()
+        });
+        b.iter(|| dgcal::adjust::solve_only(std::hint::black_box(flight)).unwrap())
     });
     group.finish();
 }

@@ -6,18 +6,18 @@ use std::collections::BTreeMap;
 
 use nalgebra::Vector3;
 
-use super::evaluate::State;
-use super::problem::{Mode, Problem};
+use super::control_only;
+use super::problem::Problem;
 use super::result::{EoDifferenceExposure, EoDifferenceStats, EoDifferences};
-use super::rotation::{angle_difference, angles, rotation};
-use super::{AdjustError, solver};
+use super::rotation::angle_difference;
+use super::solver::Solution;
 use crate::flight::Flight;
 
 /// Runs the control-only adjustment and compares. `boresight` is the integrated estimate
 /// (radians); `self_calibration` whether to keep the flight's self-calibration terms.
 pub fn eo_differences(
     flight: &Flight,
-    integrated: &State,
+    integrated: &Solution,
     integrated_problem: &Problem,
     boresight: [f64; 3],
 ) -> EoDifferences {
@@ -34,10 +34,9 @@ pub fn eo_differences(
             "a control-only adjustment needs at least 3 control points; the flight has {n_control}"
         ));
     }
-    let with_selfcal = match control_only(flight, integrated, integrated_problem, boresight, true) {
-        Ok(s) => Ok(s),
-        Err(_) => control_only(flight, integrated, integrated_problem, boresight, false),
-    };
+    let adjust =
+        |keep| control_only::adjust(flight, integrated_problem, integrated, boresight, keep);
+    let with_selfcal = adjust(true).or_else(|_| adjust(false));
     let state = match with_selfcal {
         Ok(s) => s,
         Err(e) => {
@@ -85,48 +84,6 @@ fn unavailable(reason: &str) -> EoDifferences {
         reason: Some(reason.to_string()),
         ..Default::default()
     }
-}
-
-/// The control-only adjustment: body angles there are camera angles rotated back by the held
-/// boresight, so they compare directly with the observed body attitudes.
-fn control_only(
-    flight: &Flight,
-    integrated: &State,
-    ip: &Problem,
-    boresight: [f64; 3],
-    keep_selfcal: bool,
-) -> Result<State, AdjustError> {
-    let mut f = flight.clone();
-    if !keep_selfcal {
-        f.options.self_calibration.clear();
-    }
-    f.options.boresight_value_rad = boresight;
-    let mut problem = Problem::new(&f, Mode::ControlOnly);
-    problem.origin = ip.origin;
-    problem.boresight_fixed = boresight;
-    problem.removed = ip.removed.clone();
-    // Same self-calibration terms as the integrated problem (which passed the full check) or
-    // none: only the geometry needs checking.
-    super::determinability::check_geometry(&problem)?;
-    // Start from the integrated solution: same points and poses, calibration dropped. (Every
-    // unknown is set from it, so no resection is needed.)
-    let mut globals = vec![0.0; problem.globals.len()];
-    if keep_selfcal {
-        let k = problem.self_calibration.len();
-        globals[problem.self_calibration_start..problem.self_calibration_start + k]
-            .copy_from_slice(
-                &integrated.globals[ip.self_calibration_start..ip.self_calibration_start + k],
-            );
-    }
-    let initial = State {
-        centres: integrated.centres.clone(),
-        body: (0..f.exposures.len())
-            .map(|e| angles(&(integrated.camera_rotation(ip, e) * rotation(boresight).transpose())))
-            .collect(),
-        points: integrated.points.clone(),
-        globals,
-    };
-    Ok(solver::solve(&problem, initial)?.state)
 }
 
 /// Mean and population STD (divide by n) over exposures.

@@ -53,7 +53,7 @@ use thiserror::Error;
 
 pub use pattern::{BlockPairId, BlockPattern, SparsePattern};
 
-use dense::DenseCholesky;
+pub use dense::DenseSpdSolver;
 use sparse::SparseCholesky;
 
 /// Why the reduced system could not be factored or solved.
@@ -132,7 +132,7 @@ impl Default for SolverOptions {
 
 #[derive(Debug)]
 enum Backend {
-    Dense(DenseCholesky),
+    Dense(DenseSpdSolver),
     Sparse(Box<SparseCholesky>),
 }
 
@@ -160,8 +160,10 @@ impl SpdSolver {
                 SolverKind::Sparse
             });
         let backend = match kind {
-            SolverKind::Dense => Backend::Dense(DenseCholesky::new(pattern.dim())),
-            SolverKind::Sparse if pattern.dim() == 0 => Backend::Dense(DenseCholesky::new(0)),
+            SolverKind::Dense => Backend::Dense(DenseSpdSolver::new(pattern.dim(), options)),
+            SolverKind::Sparse if pattern.dim() == 0 => {
+                Backend::Dense(DenseSpdSolver::new(0, options))
+            }
             SolverKind::Sparse => Backend::Sparse(Box::new(SparseCholesky::new(pattern)?)),
         };
         Ok(Self {
@@ -169,7 +171,10 @@ impl SpdSolver {
             options,
             backend,
             scale: vec![0.0; pattern.dim()],
-            scaled: vec![0.0; pattern.nnz()],
+            scaled: match kind {
+                SolverKind::Dense => Vec::new(),
+                SolverKind::Sparse => vec![0.0; pattern.nnz()],
+            },
             factored: false,
         })
     }
@@ -202,6 +207,22 @@ impl SpdSolver {
         }
         let tolerance = self.options.pivot_tolerance;
         let (col_ptr, row_idx) = (self.pattern.col_ptr(), self.pattern.row_idx());
+        let sparse = match &mut self.backend {
+            Backend::Dense(dense) => {
+                let n = self.pattern.dim();
+                let pattern = &self.pattern;
+                dense.factor_with(|buffer| {
+                    for j in 0..n {
+                        for k in pattern.column_slots(j) {
+                            buffer[j * n + row_idx[k]] = values[k];
+                        }
+                    }
+                })?;
+                self.factored = true;
+                return Ok(());
+            }
+            Backend::Sparse(sparse) => sparse,
+        };
         let mut nonpositive = Vec::new();
         for j in 0..self.pattern.dim() {
             let slots = col_ptr[j]..col_ptr[j + 1];
@@ -218,23 +239,15 @@ impl SpdSolver {
                 self.scale[j] = 0.0;
             }
         }
-        let failed = match &mut self.backend {
-            // The dense backend scales while copying into its buffer.
-            Backend::Dense(dense) => {
-                dense.factor_scaled(&self.pattern, values, &self.scale, &nonpositive, tolerance)?
+        for j in 0..self.pattern.dim() {
+            for k in col_ptr[j]..col_ptr[j + 1] {
+                self.scaled[k] = values[k] * self.scale[row_idx[k]] * self.scale[j];
             }
-            Backend::Sparse(sparse) => {
-                for j in 0..self.pattern.dim() {
-                    for k in col_ptr[j]..col_ptr[j + 1] {
-                        self.scaled[k] = values[k] * self.scale[row_idx[k]] * self.scale[j];
-                    }
-                }
-                for &j in &nonpositive {
-                    self.scaled[col_ptr[j]] = 1.0;
-                }
-                sparse.factor(&self.pattern, &self.scaled, tolerance)?
-            }
-        };
+        }
+        for &j in &nonpositive {
+            self.scaled[col_ptr[j]] = 1.0;
+        }
+        let failed = sparse.factor(&self.pattern, &self.scaled, tolerance)?;
         if failed.is_empty() && nonpositive.is_empty() {
             self.factored = true;
             return Ok(());
@@ -276,6 +289,10 @@ impl SpdSolver {
         if n == 0 {
             return Ok(());
         }
+        let sparse = match &self.backend {
+            Backend::Dense(dense) => return dense.solve_many_in_place(rhs, ncols),
+            Backend::Sparse(sparse) => sparse,
+        };
         // S⁻¹ = D·S̃⁻¹·D.
         for column in rhs.chunks_exact_mut(n) {
             column
@@ -283,11 +300,7 @@ impl SpdSolver {
                 .zip(&self.scale)
                 .for_each(|(x, d)| *x *= d);
         }
-        let mat = MatMut::from_column_major_slice_mut(rhs, n, ncols);
-        match &self.backend {
-            Backend::Dense(dense) => dense.solve(mat),
-            Backend::Sparse(sparse) => sparse.solve(mat),
-        }
+        sparse.solve(MatMut::from_column_major_slice_mut(rhs, n, ncols));
         for column in rhs.chunks_exact_mut(n) {
             column
                 .iter_mut()
@@ -315,14 +328,17 @@ impl SpdSolver {
         if !self.factored {
             return Err(LinearSolverError::NotFactored);
         }
+        let n = self.dim();
         match &self.backend {
             Backend::Dense(dense) => {
-                let inverse = dense.inverse();
-                for j in 0..self.dim() {
+                // Already unscaled.
+                let inverse = dense.inverse()?;
+                for j in 0..n {
                     for k in self.pattern.column_slots(j) {
-                        out[k] = inverse[(self.pattern.row_idx()[k], j)];
+                        out[k] = inverse[j * n + self.pattern.row_idx()[k]];
                     }
                 }
+                return Ok(());
             }
             Backend::Sparse(sparse) => sparse.inverse_on_pattern(&self.pattern, out)?,
         }
@@ -363,16 +379,7 @@ impl SpdSolver {
             return Err(LinearSolverError::NotFactored);
         }
         match &self.backend {
-            Backend::Dense(dense) => {
-                let inverse = dense.inverse();
-                let mut out = vec![0.0; n * n];
-                for j in 0..n {
-                    for i in 0..n {
-                        out[j * n + i] = inverse[(i, j)] * self.scale[i] * self.scale[j];
-                    }
-                }
-                Ok(out)
-            }
+            Backend::Dense(dense) => dense.inverse(),
             Backend::Sparse(_) => self.inverse_columns(&(0..n).collect::<Vec<_>>()),
         }
     }

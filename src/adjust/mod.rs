@@ -2,11 +2,13 @@
 //! (seed paper, equations 1–4). Pure and synchronous: no tokio, no SQL, no HTTP.
 //!
 //! Reading order: `rotation` → `collinearity` → `self_calibration` → `problem` (the unknowns)
-//! → `evaluate` (residuals and Jacobians) → `schur` (point elimination) → `linear_solver`, `reduced_factor` →
-//! `solver` (Levenberg–Marquardt) → `statistics` → `snooping`, `significance`,
-//! `variance_components` → `forward_intersection`, `eo_differences` → `summary`.
+//! → `evaluate` (residuals and Jacobians) → `schur` (point elimination) → `linear_solver`,
+//! `reduced_factor` → `solver` (Levenberg–Marquardt) → `statistics` (cofactors, redundancy
+//! numbers; data snooping, significance tests and variance components are driven from
+//! [`adjust`] here) → `forward_intersection`, `control_only`, `eo_differences` → `summary`.
 
 pub mod collinearity;
+mod control_only;
 mod determinability;
 mod eo_differences;
 mod error;
@@ -28,7 +30,7 @@ pub use error::AdjustError;
 pub use forward_intersection::{Calibration, PointSelection, direct_georeferencing};
 pub use result::AdjustmentResult;
 
-use problem::{GlobalKind, Mode, Problem};
+use problem::{Mode, Problem};
 use result::{Convergence, FlaggedObservation, ObservationCounts, VarianceComponent};
 use statistics::{ObservationStatistic, camera_cofactors, cofactors_and_statistics, group_sums};
 use summary::{Adjusted, CRITICAL_W};
@@ -243,12 +245,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         self_calibration: summary::self_calibration(&view),
         calibration_correlation: summary::calibration_correlation(&view),
         check_points: summary::check_points(&view),
-        eo_differences: eo_differences::eo_differences(
-            flight,
-            &solution.state,
-            &problem,
-            boresight_rad,
-        ),
+        eo_differences: eo_differences::eo_differences(flight, &solution, &problem, boresight_rad),
         flagged_observations: flagged,
         variance_components: variance_components(&problem, &stats),
         reliability: summary::reliability(&view),
@@ -371,7 +368,6 @@ fn variance_components(
             unit,
         });
     }
-    let _ = GlobalKind::Boresight { axis: 0 };
     out
 }
 

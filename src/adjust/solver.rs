@@ -5,6 +5,8 @@
 //! tenfold per failure and shrinking tenfold per success. Converged when every update is below
 //! `STEP_TOLERANCE` of its parameter's scale 1/√N_ii, or vᵀPv stops changing.
 
+use std::sync::Arc;
+
 use nalgebra::DVector;
 
 use super::AdjustError;
@@ -33,6 +35,10 @@ pub struct Solution {
     pub system: ReducedSystem,
     pub points: Vec<Option<PointBlock>>,
     pub factor: ReducedFactor,
+    /// Where `system` and `points` were linearised (the state before the last, negligible
+    /// step, or `state` itself), and vᵀPv there.
+    pub linearised_at: State,
+    pub linearised_cost: f64,
 }
 
 /// Human name of reduced-system column `col`.
@@ -122,13 +128,32 @@ fn scaled_step(
 
 /// Runs the LM iteration from `initial`.
 pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError> {
-    let pattern = covisibility_pattern(problem);
+    solve_linearised(problem, initial, None)
+}
+
+/// The undamped normal equations at a state: reduced system, point blocks and vᵀPv.
+pub type Linearised = (ReducedSystem, Vec<Option<PointBlock>>, f64);
+
+/// Runs the LM iteration from `initial`, whose undamped normal equations are `linearised`
+/// where the caller has them already (on `initial`'s covisibility pattern).
+pub fn solve_linearised(
+    problem: &Problem,
+    initial: State,
+    linearised: Option<Linearised>,
+) -> Result<Solution, AdjustError> {
     let max_iterations = problem.flight.options.max_iterations;
     let mut state = initial;
     let mut lambda: f64 = 0.0;
     let mut history = Vec::new();
     let mut iterations = 0;
-    let (mut sys, mut points, mut current) = assemble(problem, &state, &pattern, 0.0);
+    let (mut sys, mut points, mut current) = match linearised {
+        Some(l) => l,
+        None => assemble(problem, &state, &covisibility_pattern(problem), 0.0),
+    };
+    let pattern = Arc::clone(&sys.pattern);
+    // Where `sys` was linearised: `state`, or (`previous`) the state before an accepted step.
+    let mut previous: Option<State> = None;
+    let mut linearised_cost = current;
     if !current.is_finite() {
         return Err(AdjustError::Numerical {
             message: "the residuals at the initial values are not finite".into(),
@@ -174,7 +199,7 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
         });
         if accepted {
             let change = (current - new_cost).abs() / current.max(f64::MIN_POSITIVE);
-            state = candidate;
+            previous = Some(std::mem::replace(&mut state, candidate));
             current = new_cost;
             lambda = if lambda > 0.0 {
                 (lambda / 10.0).max(1e-9)
@@ -217,6 +242,8 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
             ),
         };
         (sys, points) = (s, p);
+        previous = None;
+        linearised_cost = c;
         if !converged {
             current = c;
         }
@@ -232,6 +259,7 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
             message: format!("not converged within {max_iterations} iterations"),
         });
     }
+    let linearised_at = previous.unwrap_or_else(|| state.clone());
     Ok(Solution {
         state,
         cost: current,
@@ -244,5 +272,7 @@ pub fn solve(problem: &Problem, initial: State) -> Result<Solution, AdjustError>
         system: sys,
         points,
         factor: fac,
+        linearised_at,
+        linearised_cost,
     })
 }
