@@ -145,7 +145,8 @@ impl DenseSpdSolver {
         let mut nonpositive = Vec::new();
         for j in 0..n {
             let column = &buffer[j * n + j..(j + 1) * n];
-            if column.iter().any(|v| !v.is_finite()) {
+            // Without short-circuit, so that the test vectorises.
+            if column.iter().fold(false, |bad, v| bad | !v.is_finite()) {
                 return Err(LinearSolverError::NonFinite { column: j });
             }
             if column[0] > 0.0 {
@@ -159,9 +160,9 @@ impl DenseSpdSolver {
         }
         for j in 0..n {
             let sj = self.scale[j];
-            let column = &mut buffer[j * n..(j + 1) * n];
-            for i in j..n {
-                column[i] = column[i] * self.scale[i] * sj;
+            let column = &mut buffer[j * n + j..(j + 1) * n];
+            for (x, si) in column.iter_mut().zip(&self.scale[j..]) {
+                *x = *x * si * sj;
             }
         }
         let failed = self
