@@ -248,19 +248,9 @@ impl SpdSolver {
             self.scaled[col_ptr[j]] = 1.0;
         }
         let failed = sparse.factor(&self.pattern, &self.scaled, tolerance)?;
-        if failed.is_empty() && nonpositive.is_empty() {
-            self.factored = true;
-            return Ok(());
-        }
-        let mut columns = nonpositive;
-        columns.extend(failed);
-        columns.sort_unstable();
-        columns.dedup();
-        Err(LinearSolverError::NotPositiveDefinite {
-            column: columns[0],
-            columns,
-            tolerance,
-        })
+        pivot_outcome(nonpositive, failed, tolerance)?;
+        self.factored = true;
+        Ok(())
     }
 
     /// Solves `S·x = rhs` in place (length n).
@@ -275,39 +265,12 @@ impl SpdSolver {
         rhs: &mut [f64],
         ncols: usize,
     ) -> Result<(), LinearSolverError> {
-        let n = self.dim();
-        if rhs.len() != n * ncols {
-            return Err(LinearSolverError::DimensionMismatch {
-                what: "rhs",
-                expected: n * ncols,
-                found: rhs.len(),
-            });
+        match &self.backend {
+            Backend::Dense(dense) => dense.solve_many_in_place(rhs, ncols),
+            Backend::Sparse(sparse) => {
+                scaled_solve(rhs, ncols, &self.scale, self.factored, |m| sparse.solve(m))
+            }
         }
-        if !self.factored {
-            return Err(LinearSolverError::NotFactored);
-        }
-        if n == 0 {
-            return Ok(());
-        }
-        let sparse = match &self.backend {
-            Backend::Dense(dense) => return dense.solve_many_in_place(rhs, ncols),
-            Backend::Sparse(sparse) => sparse,
-        };
-        // S⁻¹ = D·S̃⁻¹·D.
-        for column in rhs.chunks_exact_mut(n) {
-            column
-                .iter_mut()
-                .zip(&self.scale)
-                .for_each(|(x, d)| *x *= d);
-        }
-        sparse.solve(MatMut::from_column_major_slice_mut(rhs, n, ncols));
-        for column in rhs.chunks_exact_mut(n) {
-            column
-                .iter_mut()
-                .zip(&self.scale)
-                .for_each(|(x, d)| *x *= d);
-        }
-        Ok(())
     }
 
     /// Writes the entries of `S⁻¹` at the slots of the pattern into `out` (length nnz): every
@@ -383,6 +346,61 @@ impl SpdSolver {
             Backend::Sparse(_) => self.inverse_columns(&(0..n).collect::<Vec<_>>()),
         }
     }
+}
+
+/// `S·X = RHS` in place (n × `ncols`, column-major) through the Jacobi-scaled factor:
+/// X = D·S̃⁻¹·(D·RHS), `solve` applying S̃⁻¹ in place.
+fn scaled_solve(
+    rhs: &mut [f64],
+    ncols: usize,
+    scale: &[f64],
+    factored: bool,
+    solve: impl FnOnce(MatMut<'_, f64>),
+) -> Result<(), LinearSolverError> {
+    let n = scale.len();
+    if rhs.len() != n * ncols {
+        return Err(LinearSolverError::DimensionMismatch {
+            what: "rhs",
+            expected: n * ncols,
+            found: rhs.len(),
+        });
+    }
+    if !factored {
+        return Err(LinearSolverError::NotFactored);
+    }
+    if n == 0 {
+        return Ok(());
+    }
+    let apply_scale = |rhs: &mut [f64]| {
+        for column in rhs.chunks_exact_mut(n) {
+            column.iter_mut().zip(scale).for_each(|(x, d)| *x *= d);
+        }
+    };
+    apply_scale(rhs);
+    solve(MatMut::from_column_major_slice_mut(rhs, n, ncols));
+    apply_scale(rhs);
+    Ok(())
+}
+
+/// A factorisation's verdict: the columns without any observation (`nonpositive` diagonal)
+/// and those whose pivot failed, together and ascending, or success.
+fn pivot_outcome(
+    nonpositive: Vec<usize>,
+    failed: Vec<usize>,
+    tolerance: f64,
+) -> Result<(), LinearSolverError> {
+    if failed.is_empty() && nonpositive.is_empty() {
+        return Ok(());
+    }
+    let mut columns = nonpositive;
+    columns.extend(failed);
+    columns.sort_unstable();
+    columns.dedup();
+    Err(LinearSolverError::NotPositiveDefinite {
+        column: columns[0],
+        columns,
+        tolerance,
+    })
 }
 
 /// A pivot replaced by faer's dynamic regularisation. Such a column is decoupled from the rest

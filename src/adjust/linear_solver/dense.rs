@@ -5,7 +5,10 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
 use faer::{Conj, Mat, MatMut, MatRef, Par};
 
-use super::{LinearSolverError, SolverOptions, pivot_regularization, regularized};
+use super::{
+    LinearSolverError, SolverOptions, pivot_outcome, pivot_regularization, regularized,
+    scaled_solve,
+};
 
 /// L·Lᵀ of the (Jacobi-scaled) matrix in a dense n×n buffer (column-major, contiguous);
 /// natural ordering.
@@ -168,19 +171,9 @@ impl DenseSpdSolver {
         let failed = self
             .cholesky
             .factor_in_place(&nonpositive, self.tolerance)?;
-        if failed.is_empty() && nonpositive.is_empty() {
-            self.factored = true;
-            return Ok(());
-        }
-        let mut columns = nonpositive;
-        columns.extend(failed);
-        columns.sort_unstable();
-        columns.dedup();
-        Err(LinearSolverError::NotPositiveDefinite {
-            column: columns[0],
-            columns,
-            tolerance: self.tolerance,
-        })
+        pivot_outcome(nonpositive, failed, self.tolerance)?;
+        self.factored = true;
+        Ok(())
     }
 
     /// Solves `S·X = RHS` in place for `ncols` right-hand sides stored column-major.
@@ -189,36 +182,9 @@ impl DenseSpdSolver {
         rhs: &mut [f64],
         ncols: usize,
     ) -> Result<(), LinearSolverError> {
-        let n = self.dim();
-        if rhs.len() != n * ncols {
-            return Err(LinearSolverError::DimensionMismatch {
-                what: "rhs",
-                expected: n * ncols,
-                found: rhs.len(),
-            });
-        }
-        if !self.factored {
-            return Err(LinearSolverError::NotFactored);
-        }
-        if n == 0 {
-            return Ok(());
-        }
-        // S⁻¹ = D·S̃⁻¹·D.
-        for column in rhs.chunks_exact_mut(n) {
-            column
-                .iter_mut()
-                .zip(&self.scale)
-                .for_each(|(x, d)| *x *= d);
-        }
-        self.cholesky
-            .solve(MatMut::from_column_major_slice_mut(rhs, n, ncols));
-        for column in rhs.chunks_exact_mut(n) {
-            column
-                .iter_mut()
-                .zip(&self.scale)
-                .for_each(|(x, d)| *x *= d);
-        }
-        Ok(())
+        scaled_solve(rhs, ncols, &self.scale, self.factored, |m| {
+            self.cholesky.solve(m)
+        })
     }
 
     /// The full `S⁻¹`, column-major n×n, both triangles (n³ flops).
