@@ -137,15 +137,17 @@ fn from_integrated(
     if cp.self_calibration.terms != ip.self_calibration.terms {
         return None;
     }
-    let (ip_cols, _) = ip.active_columns();
+    let (ip_cols, ip_n) = ip.active_columns();
     let (cp_cols, cp_n) = cp.active_columns();
-    // Control-only active column → integrated active column.
+    // Control-only active column → integrated active column, and back.
     let mut map = vec![usize::MAX; cp_n];
+    let mut to_control = vec![None; ip_n];
     for (g, param) in cp.globals.iter().enumerate() {
         let (Some(c), GlobalKind::SelfCalibration { term }) = (cp_cols[g], param.kind) else {
             return None;
         };
         map[c] = ip_cols[ip.self_calibration_start + term]?;
+        to_control[map[c]] = Some(c);
     }
     let lin = &solution.linearised_at;
     let held = lin.boresight(ip);
@@ -175,11 +177,6 @@ fn from_integrated(
         rhs,
     };
     let mut cost = solution.linearised_cost;
-    // Integrated global → control-only column, where it has one.
-    let kept: Vec<bool> = ip_cols
-        .iter()
-        .map(|c| c.is_some_and(|c| map.contains(&c)))
-        .collect();
     for row in prior_rows(ip, lin) {
         let Some(e) = row.exposure else { continue };
         cost -= row.r.norm_squared();
@@ -191,7 +188,11 @@ fn from_integrated(
         }
         // GNSS/INS rows carry offsets, drifts and the lever arm, none of which the
         // control-only adjustment has; a self-calibration column would be a new model.
-        if row.j_globals.iter().any(|(g, _)| kept[*g]) {
+        if row
+            .j_globals
+            .iter()
+            .any(|(g, _)| ip_cols[*g].is_some_and(|c| to_control[c].is_some()))
+        {
             return None;
         }
     }
@@ -204,7 +205,7 @@ fn from_integrated(
                 b.w_globals = b
                     .w_globals
                     .iter()
-                    .filter_map(|(ci, w)| map.iter().position(|m| m == ci).map(|c| (c, *w)))
+                    .filter_map(|(ci, w)| to_control[*ci].map(|c| (c, *w)))
                     .collect();
                 b
             })

@@ -7,8 +7,7 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector};
 
 use super::linear_solver::{
-    BlockPairId, BlockPattern, DenseSpdSolver, LinearSolverError, SolverKind, SolverOptions,
-    SpdSolver,
+    BlockPairId, BlockPattern, DenseSpdSolver, LinearSolverError, SolverOptions, SpdSolver,
 };
 use super::schur::{Pattern, ReducedSystem};
 
@@ -141,21 +140,14 @@ impl ReducedFactor {
                 dense.dim(),
                 dense.inverse()?,
             ))),
-            Storage::Pattern(p) if p.solver.kind() == SolverKind::Sparse => {
+            // Selected inversion (the pattern is only used past the dense size).
+            Storage::Pattern(p) => {
                 let mut values = vec![0.0; p.values.len()];
                 p.solver.inverse_on_pattern(&mut values)?;
                 Ok(CameraCofactors::Pattern {
                     blocks: Arc::clone(&p.blocks),
                     values,
                 })
-            }
-            Storage::Pattern(p) => {
-                let n = p.solver.dim();
-                Ok(CameraCofactors::Dense(DMatrix::from_vec(
-                    n,
-                    n,
-                    p.solver.dense_inverse()?,
-                )))
             }
         }
     }

@@ -31,6 +31,22 @@ pub fn encode_day_record(result: &AdjustmentResult) -> Result<Option<Vec<u8>>, S
         .transpose()
 }
 
+/// Writes the day record (as [`encode_day_record`] made it) of result `result`, in the
+/// caller's transaction.
+pub(super) async fn insert_day_record(
+    tx: &mut sqlx::SqliteConnection,
+    result: i64,
+    record: Option<&[u8]>,
+) -> Result<(), StoreError> {
+    sqlx::query("insert into day_records (result, format, record) values (?, ?, ?)")
+        .bind(result)
+        .bind(DAY_RECORD_FORMAT)
+        .bind(record)
+        .execute(tx)
+        .await?;
+    Ok(())
+}
+
 fn encode(record: &DayRecord) -> Result<Vec<u8>, StoreError> {
     postcard::to_stdvec(record).map_err(|e| StoreError::corrupt("day record", e))
 }
@@ -162,12 +178,7 @@ impl Store {
                         None
                     }
                 };
-                sqlx::query("insert into day_records (result, format, record) values (?, ?, ?)")
-                    .bind(id)
-                    .bind(DAY_RECORD_FORMAT)
-                    .bind(record)
-                    .execute(&mut *tx)
-                    .await?;
+                insert_day_record(&mut tx, *id, record.as_deref()).await?;
             }
             tx.commit().await?;
             filled += rows.len();

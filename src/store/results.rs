@@ -189,11 +189,7 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?;
         let result: i64 = row.try_get("id")?;
-        sqlx::query("insert into day_records (result, format, record) values (?, ?, ?)")
-            .bind(result)
-            .bind(super::day_records::DAY_RECORD_FORMAT)
-            .bind(&columns.day_record)
-            .execute(&mut *tx)
+        super::day_records::insert_day_record(&mut tx, result, columns.day_record.as_deref())
             .await?;
         tx.commit().await?;
         Ok(true)
