@@ -15,8 +15,8 @@ use crate::geodesy::frame::{
 };
 use crate::geodesy::{AttitudeConvention, Crs, CrsKind, DEFAULT_IMU_TO_CAMERA, GeodesyError, with_crs};
 
-/// |N| beyond this is no geoid undulation on Earth (the extremes are about −106 m and +85 m).
-const MAX_UNDULATION_M: f64 = 150.0;
+/// |N| beyond this is no geoid undulation on Earth (the extremes are about −106 m and +85 m; docs/flight-v1.md, "Plausible ranges").
+const MAX_UNDULATION_M: f64 = 200.0;
 
 fn outside(pointer: String, e: GeodesyError) -> FlightError {
     FlightError::invalid(pointer, e.to_string())
