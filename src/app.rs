@@ -9,7 +9,7 @@ use tokio_util::sync::CancellationToken;
 
 use crate::http::server::{ConnectionLimits, serve};
 use crate::http::{AppState, app};
-use crate::monitoring::{ForecastRefresher, ReportCache};
+use crate::monitoring::{AlertDispatcher, ForecastRefresher, ReportCache};
 use crate::queue::{PoolOptions, WorkerPool};
 use crate::settings::Settings;
 use crate::store::{OpenOptions, Store};
@@ -106,6 +106,7 @@ impl Application {
             self.reports.clone(),
         );
         let refresher = tokio::spawn(self.forecasts.clone().run(shutdown.clone()));
+        let alerts = tokio::spawn(AlertDispatcher::new(self.store.clone()).run(shutdown.clone()));
         let workers = if self.settings.start_workers {
             tokio::spawn(self.pool.run(shutdown.clone()))
         } else {
@@ -123,6 +124,7 @@ impl Application {
         shutdown.cancel();
         workers.await.context("worker pool task")?;
         refresher.await.context("forecast task")?;
+        alerts.await.context("alert dispatcher")?;
         self.store.close().await;
         served.context("http server")?;
         tracing::info!("dgcal stopped");

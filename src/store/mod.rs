@@ -20,9 +20,12 @@ pub mod faults;
 pub(crate) mod flights;
 pub mod identity;
 mod installations;
+pub mod job_list;
 mod jobs;
 pub(crate) mod results;
 pub mod stability;
+pub mod webhooks;
+pub mod withdrawals;
 
 use std::path::PathBuf;
 use std::str::FromStr;
@@ -34,7 +37,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 
 pub use day_records::{DAY_RECORD_FORMAT, StoredDayRecord, encode_day_record};
 pub use flights::{FlightSummary, IngestOutcome, NewFlight, StoredFlight};
-pub use installations::{Installation, InstallationSettings, PriorSettings};
+pub use installations::{Installation, InstallationSettings, PriorSettings, SettingsRevision};
 pub use jobs::{ClaimedJob, JobId, JobState, JobView, QueueCounts};
 pub use results::{ResultColumns, ResultSummary};
 
