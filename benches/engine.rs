@@ -36,7 +36,10 @@ fn paper_block(c: &mut Criterion) {
 fn paper_block_frames(c: &mut Criterion) {
     let sim = paper_days(&PaperOptions::default(), 1, 42).pop().unwrap();
     let mut local = sim.document;
-    local.adjustment.get_or_insert_with(Default::default).snooping = Some(true);
+    local
+        .adjustment
+        .get_or_insert_with(Default::default)
+        .snooping = Some(true);
     let utm = write_in_frame(
         &local,
         &GeodeticOutput {
@@ -48,7 +51,10 @@ fn paper_block_frames(c: &mut Criterion) {
         },
     )
     .unwrap();
-    for (name, doc) in [("paper_block_document_local", local), ("paper_block_document_utm_rph", utm)] {
+    for (name, doc) in [
+        ("paper_block_document_local", local),
+        ("paper_block_document_utm_rph", utm),
+    ] {
         c.bench_function(name, |b| {
             b.iter(|| {
                 let f = validate_document(std::hint::black_box(&doc), &Default::default()).unwrap();

@@ -2,7 +2,9 @@
 //! ETRS89 / UTM 32N with roll, pitch, heading, reduced to ω, φ, κ in the block's L, with every
 //! intermediate matrix. `cargo run --example frame_worked_example`
 
-use dgcal::geodesy::attitude::{ExposureFrame, body_to_local, enu_from_ned, opk_angles, rph_rotation, rz};
+use dgcal::geodesy::attitude::{
+    ExposureFrame, body_to_local, enu_from_ned, opk_angles, rph_rotation, rz,
+};
 use dgcal::geodesy::frame::{LocalFrame, matrix_from_rows, meridian_convergence};
 use dgcal::geodesy::{Crs, DEFAULT_IMU_TO_CAMERA, Geodetic};
 use nalgebra::Matrix3;
@@ -27,7 +29,11 @@ fn main() {
     let [e0, n0] = crs.from_lon_lat(o.origin.lon, o.origin.lat).unwrap();
     let doc = [e0 + 3000.0, n0 + 2000.0, 1700.0];
     let (lon, lat) = crs.to_lon_lat([doc[0], doc[1]]).unwrap();
-    let g = Geodetic { lon, lat, h: doc[2] };
+    let g = Geodetic {
+        lon,
+        lat,
+        h: doc[2],
+    };
     let ecef = ell.to_ecef(g);
     let local = o.to_local(ecef);
     let gon = std::f64::consts::PI / 200.0;
@@ -47,7 +53,10 @@ fn main() {
     );
     println!("roll, pitch, heading = 0.35, −0.42, 37.5 gon");
     let gamma = meridian_convergence(&crs, lon, lat).unwrap();
-    println!("γ_i = {:.9}° (grid convergence at the exposure)", gamma.to_degrees());
+    println!(
+        "γ_i = {:.9}° (grid convergence at the exposure)",
+        gamma.to_degrees()
+    );
     let c_ned_b = rph_rotation(rph);
     show("C_NED←b = Rz(h)·Ry(p)·Rx(r)", &c_ned_b);
     show("C_ENU←NED", &enu_from_ned());

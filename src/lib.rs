@@ -7,12 +7,12 @@ pub mod adjust;
 pub mod app;
 /// The `dgcal` command line.
 pub mod cli;
-/// Geodetic frames: CRSs through PROJ, the local tangent frame L, attitude conventions.
-pub mod geodesy;
 /// The input document `dgcal.flight/1`: types, validation with JSON pointers, units.
 pub mod flight;
 /// Production formats (Metashape, PAT-B, IGN, EO tables, SBET, ODM): bytes in, flight parts out.
 pub mod formats;
+/// Geodetic frames: CRSs through PROJ, the local tangent frame L, attitude conventions.
+pub mod geodesy;
 /// The HTTP API: router, one file per resource, the one ApiError.
 pub mod http;
 /// Monitoring between store and API: reads for reports, DG forecasts kept current.

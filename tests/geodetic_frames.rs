@@ -32,8 +32,18 @@ const PROJECTED: &[(&str, f64, f64, f64, f64)] = &[
 
 /// (lon°, lat°, h) → ECEF, from `echo "lat lon h" | cs2cs -f "%.6f" EPSG:4937 EPSG:4936`.
 const GEOCENTRIC: &[(f64, f64, f64, [f64; 3])] = &[
-    (12.0, 50.0, 1700.0, [4019166.264962, 854300.162061, 4864091.313146]),
-    (3.0, 46.5, 250.5, [4392317.267368, 230191.593889, 4603862.104814]),
+    (
+        12.0,
+        50.0,
+        1700.0,
+        [4019166.264962, 854300.162061, 4864091.313146],
+    ),
+    (
+        3.0,
+        46.5,
+        250.5,
+        [4392317.267368, 230191.593889, 4603862.104814],
+    ),
 ];
 
 /// Meridian convergence from `echo "lon lat" | proj -V <projection>` ("Convergence", degrees,
@@ -48,11 +58,24 @@ const CONVERGENCE: &[(&str, f64, f64, f64)] = &[
 fn projections_match_cs2cs_to_the_millimetre() {
     for &(def, lon, lat, e, n) in PROJECTED {
         let crs = Crs::new(def).unwrap();
-        let [x, y] = crs.from_lon_lat(lon.to_radians(), lat.to_radians()).unwrap();
-        assert!((x - e).abs() < 1e-3 && (y - n).abs() < 1e-3, "{def} {lon} {lat}: {x} {y}");
+        let [x, y] = crs
+            .from_lon_lat(lon.to_radians(), lat.to_radians())
+            .unwrap();
+        assert!(
+            (x - e).abs() < 1e-3 && (y - n).abs() < 1e-3,
+            "{def} {lon} {lat}: {x} {y}"
+        );
         let (l, p) = crs.to_lon_lat([e, n]).unwrap();
-        assert!((l - lon.to_radians()).abs() < 1e-9, "{def}: λ {}", l.to_degrees());
-        assert!((p - lat.to_radians()).abs() < 1e-9, "{def}: φ {}", p.to_degrees());
+        assert!(
+            (l - lon.to_radians()).abs() < 1e-9,
+            "{def}: λ {}",
+            l.to_degrees()
+        );
+        assert!(
+            (p - lat.to_radians()).abs() < 1e-9,
+            "{def}: φ {}",
+            p.to_degrees()
+        );
     }
 }
 
@@ -94,7 +117,9 @@ fn unknown_and_unusable_crss_are_refused() {
     assert!(Crs::new("EPSG:5714").is_err());
     // A PROJ string is a CRS once +type=crs is implied.
     let crs = Crs::new("+proj=utm +zone=32 +ellps=GRS80 +units=m +no_defs").unwrap();
-    let [x, _] = crs.from_lon_lat(12f64.to_radians(), 50f64.to_radians()).unwrap();
+    let [x, _] = crs
+        .from_lon_lat(12f64.to_radians(), 50f64.to_radians())
+        .unwrap();
     assert!((x - 714984.236737).abs() < 1e-3);
 }
 
@@ -119,7 +144,12 @@ fn run(doc: &FlightDocument) -> AdjustmentResult {
     adjust(&f).unwrap_or_else(|e| panic!("{}: {e}", doc.flight_id))
 }
 
-fn written(doc: &FlightDocument, crs: &str, attitude: AttitudeConvention, n: Option<f64>) -> FlightDocument {
+fn written(
+    doc: &FlightDocument,
+    crs: &str,
+    attitude: AttitudeConvention,
+    n: Option<f64>,
+) -> FlightDocument {
     write_in_frame(
         doc,
         &GeodeticOutput {
@@ -143,10 +173,18 @@ fn one_day_in_four_frames_gives_one_boresight() {
     let local = paper_day(3);
     let reference = boresight(&run(&local));
     let frames = [
-        ("UTM 32N, ellipsoidal, rph", written(&local, "EPSG:25832", AttitudeConvention::Rph, None)),
+        (
+            "UTM 32N, ellipsoidal, rph",
+            written(&local, "EPSG:25832", AttitudeConvention::Rph, None),
+        ),
         (
             "UTM 32N, orthometric, grid ω φ κ",
-            written(&local, "EPSG:25832", AttitudeConvention::OpkGrid, Some(47.1)),
+            written(
+                &local,
+                "EPSG:25832",
+                AttitudeConvention::OpkGrid,
+                Some(47.1),
+            ),
         ),
         (
             "ETRS89 geographic, local ω φ κ",
@@ -159,7 +197,10 @@ fn one_day_in_four_frames_gives_one_boresight() {
         assert!(p[0] > 10.0 && (p[0] - local.exposures[0].position.unwrap()[0]).abs() > 1.0);
         let r = run(doc);
         let frame = r.frame.as_ref().expect("frame reported");
-        assert!((frame.origin.lat_deg - 50.0).abs() < 0.01, "{name}: {frame:?}");
+        assert!(
+            (frame.origin.lat_deg - 50.0).abs() < 0.01,
+            "{name}: {frame:?}"
+        );
         for (k, ((v, s), (v0, s0))) in boresight(&r).iter().zip(&reference).enumerate() {
             assert!(
                 (v - v0).abs() < 0.05 * s0,
@@ -236,7 +277,12 @@ fn results_convert_back_to_the_input_where_the_adjustment_does_not_move_them() {
         let p = r.object_points.iter().find(|p| p.id == g.id).unwrap();
         let back = p.xyz_crs.unwrap();
         for k in 0..3 {
-            assert!((back[k] - g.xyz[k]).abs() < 1e-3, "{}: {back:?} against {:?}", g.id, g.xyz);
+            assert!(
+                (back[k] - g.xyz[k]).abs() < 1e-3,
+                "{}: {back:?} against {:?}",
+                g.id,
+                g.xyz
+            );
         }
     }
 }
@@ -273,16 +319,23 @@ fn bad_frames_are_refused_by_pointer() {
     assert_eq!(refusal(&d).0, "/frame/geoid_undulation_m");
 
     let mut d = good.clone();
-    d.frame.as_mut().unwrap().imu_to_camera = Some([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]);
+    d.frame.as_mut().unwrap().imu_to_camera =
+        Some([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]);
     let (pointer, message) = refusal(&d);
     assert_eq!(pointer, "/frame/imu_to_camera", "{message}");
 
     let mut d = good.clone();
-    d.frame.as_mut().unwrap().imu_to_camera = Some([[2.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]);
+    d.frame.as_mut().unwrap().imu_to_camera =
+        Some([[2.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]);
     assert_eq!(refusal(&d).0, "/frame/imu_to_camera");
 
     // Geographic coordinates with latitude and longitude swapped.
-    let mut d = written(&paper_day(1), "EPSG:4937", AttitudeConvention::OpkLocal, None);
+    let mut d = written(
+        &paper_day(1),
+        "EPSG:4937",
+        AttitudeConvention::OpkLocal,
+        None,
+    );
     for e in &mut d.exposures {
         let p = e.position.as_mut().unwrap();
         // [lat, lon + 90]: what a swap looks like once the latitude passes the pole.
@@ -299,7 +352,12 @@ fn bad_frames_are_refused_by_pointer() {
     assert_eq!(refusal(&d).0, "/ground_points/2/xyz");
 
     // opk_grid with a geographic CRS has no grid to refer to.
-    let mut d = written(&paper_day(1), "EPSG:4937", AttitudeConvention::OpkLocal, None);
+    let mut d = written(
+        &paper_day(1),
+        "EPSG:4937",
+        AttitudeConvention::OpkLocal,
+        None,
+    );
     d.frame.as_mut().unwrap().attitude = Some(AttitudeConvention::OpkGrid);
     assert_eq!(refusal(&d).0, "/frame/attitude");
 }

@@ -12,7 +12,10 @@ use service_support::{TestServer, assert_problem};
 const INSTALLATION: &str = "hansa-rmk-top30-aerocontrol";
 
 fn framed_day(seed: u64) -> Value {
-    let doc = paper_days(&PaperOptions::default(), 1, seed).pop().unwrap().document;
+    let doc = paper_days(&PaperOptions::default(), 1, seed)
+        .pop()
+        .unwrap()
+        .document;
     let doc = write_in_frame(
         &doc,
         &GeodeticOutput {
@@ -43,7 +46,11 @@ async fn a_framed_flight_is_adjusted_and_reported_in_its_crs() {
         )
         .await;
     assert_eq!(status, 200, "{result}");
-    let result = if result.get("result").is_some() { &result["result"] } else { &result };
+    let result = if result.get("result").is_some() {
+        &result["result"]
+    } else {
+        &result
+    };
     assert_eq!(result["frame"]["crs"], "EPSG:25832", "{}", result["frame"]);
     assert_eq!(result["frame"]["attitude"], "rph");
     let e = &result["exposures"][0];
@@ -100,7 +107,11 @@ async fn an_installation_default_frame_applies_to_bare_documents() {
             None,
         )
         .await;
-    let result = if result.get("result").is_some() { &result["result"] } else { &result };
+    let result = if result.get("result").is_some() {
+        &result["result"]
+    } else {
+        &result
+    };
     assert_eq!(result["frame"]["crs"], "EPSG:25832", "{result}");
     server.stop().await;
 }

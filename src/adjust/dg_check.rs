@@ -20,10 +20,10 @@ pub fn check_points(a: &Adjusted) -> CheckPoints {
             continue;
         }
         let Some(known) = pt.xyz else { continue };
-        let estimated = a.state.points[j] + p.origin;
+        let d = a.state.points[j] + p.origin - Vector3::from(known);
         integrated.push(CheckPointDifference {
             id: pt.id.clone(),
-            d_m: document_axes(p.flight, estimated, Vector3::from(known)),
+            d_m: document_axes(p.flight, d, Vector3::from(known)),
             rays: p.point_observations[j]
                 .iter()
                 .filter(|i| !p.removed[**i])

@@ -167,7 +167,7 @@ pub fn direct_georeferencing_of(
         if let Some(x) = intersect(&rays) {
             points.push(CheckPointDifference {
                 id: p.id.clone(),
-                d_m: document_axes(flight, origin + x, origin),
+                d_m: document_axes(flight, x, origin),
                 rays: rays.len(),
             });
         }
@@ -178,11 +178,11 @@ pub fn direct_georeferencing_of(
     }
 }
 
-/// Estimated minus known along the document's axes: L's without a geodetic frame, the CRS's
-/// with one (grid ΔE, ΔN, Δh for a projected CRS; see
-/// [`crate::geodesy::GeodeticFrame::difference_in_document_axes`]).
-pub fn document_axes(flight: &Flight, estimated: Vector3<f64>, known: Vector3<f64>) -> [f64; 3] {
-    let d = estimated - known;
+/// Estimated minus known, `d` = estimated − known in L, along the document's axes: L's (`d`
+/// itself, to the bit) without a geodetic frame, the CRS's with one (grid ΔE, ΔN, Δh for a
+/// projected CRS; see [`crate::geodesy::GeodeticFrame::difference_in_document_axes`]).
+pub fn document_axes(flight: &Flight, d: Vector3<f64>, known: Vector3<f64>) -> [f64; 3] {
+    let estimated = known + d;
     match &flight.frame {
         // The point was converted from the same CRS at validation, so converting back
         // cannot fail; if it ever did, L's axes (within a few degrees of the CRS's) are the

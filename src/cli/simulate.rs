@@ -80,7 +80,12 @@ pub struct SimulateArgs {
     #[arg(long, value_enum)]
     pub attitude: Option<Attitude>,
     /// LAT,LON (degrees) under the block's centre (with `--crs`).
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "50,12")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        default_value = "50,12"
+    )]
     pub site: Vec<f64>,
     /// Write orthometric heights H = h − N with this constant geoid undulation N (m).
     #[arg(long, allow_hyphen_values = true)]

@@ -13,7 +13,9 @@ use crate::geodesy::frame::{
     CrsKindName, GeodeticFrame, HeightKind, LocalFrame, document_to_geodetic, matrix_from_rows,
     meridian_convergence,
 };
-use crate::geodesy::{AttitudeConvention, Crs, CrsKind, DEFAULT_IMU_TO_CAMERA, GeodesyError, with_crs};
+use crate::geodesy::{
+    AttitudeConvention, Crs, CrsKind, DEFAULT_IMU_TO_CAMERA, GeodesyError, with_crs,
+};
 
 /// |N| beyond this is no geoid undulation on Earth (the extremes are about −106 m and +85 m; docs/flight-v1.md, "Plausible ranges").
 const MAX_UNDULATION_M: f64 = 200.0;
@@ -137,8 +139,10 @@ fn apply_with(
         .map(|g| ellipsoid.to_ecef(*g))
         .collect();
     let local = if ecef.is_empty() {
-        let points: Vec<Vector3<f64>> =
-            point_geodetic.iter().map(|g| ellipsoid.to_ecef(*g)).collect();
+        let points: Vec<Vector3<f64>> = point_geodetic
+            .iter()
+            .map(|g| ellipsoid.to_ecef(*g))
+            .collect();
         LocalFrame::below_centroid(ellipsoid, &points)
     } else {
         LocalFrame::below_centroid(ellipsoid, &ecef)
@@ -162,8 +166,7 @@ fn apply_with(
         e.position_covariance = Some(cov);
         e.sigma_position_m = sigma;
         if let Some(angles) = e.attitude_rad {
-            let (in_l, cov) =
-                observation_in_local(attitude, &m, &at, angles, e.sigma_attitude_rad);
+            let (in_l, cov) = observation_in_local(attitude, &m, &at, angles, e.sigma_attitude_rad);
             e.attitude_rad = Some(in_l);
             e.attitude_covariance = Some(rows(&cov));
             e.sigma_attitude_rad = [0, 1, 2].map(|k| cov[(k, k)].sqrt());

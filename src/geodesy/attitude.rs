@@ -33,7 +33,8 @@ impl AttitudeConvention {
 }
 
 /// The default mounting M: image x along the IMU's forward axis, camera looking down.
-pub const DEFAULT_IMU_TO_CAMERA: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
+pub const DEFAULT_IMU_TO_CAMERA: [[f64; 3]; 3] =
+    [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
 
 /// Rx(a): a right-handed rotation about x.
 pub fn rx(a: f64) -> Matrix3<f64> {
@@ -121,9 +122,7 @@ pub fn local_to_body_angles(
     match convention {
         AttitudeConvention::OpkGrid => opk_angles(&(rz(-at.gamma) * enu)),
         AttitudeConvention::OpkLocal => opk_angles(&enu),
-        AttitudeConvention::Rph => {
-            rph_angles(&(enu_from_ned() * enu * imu_to_camera.transpose()))
-        }
+        AttitudeConvention::Rph => rph_angles(&(enu_from_ned() * enu * imu_to_camera.transpose())),
     }
 }
 
@@ -185,7 +184,12 @@ mod tests {
         assert!(a[0].abs() < 1e-15 && a[1].abs() < 1e-15);
         assert!((a[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-15, "{a:?}");
         // Heading east: the image x axis points east, κ = 0.
-        let r = body_to_local(AttitudeConvention::Rph, &m, &level(), [0.0, 0.0, 1.0_f64.atan2(0.0)]);
+        let r = body_to_local(
+            AttitudeConvention::Rph,
+            &m,
+            &level(),
+            [0.0, 0.0, 1.0_f64.atan2(0.0)],
+        );
         assert!(opk_angles(&r)[2].abs() < 1e-15);
     }
 

@@ -93,17 +93,7 @@ impl Ellipsoid {
 pub fn ecef_from_enu(lon: f64, lat: f64) -> Matrix3<f64> {
     let (sl, cl) = lon.sin_cos();
     let (sp, cp) = lat.sin_cos();
-    Matrix3::new(
-        -sl,
-        -sp * cl,
-        cp * cl,
-        cl,
-        -sp * sl,
-        cp * sl,
-        0.0,
-        cp,
-        sp,
-    )
+    Matrix3::new(-sl, -sp * cl, cp * cl, cl, -sp * sl, cp * sl, 0.0, cp, sp)
 }
 
 #[cfg(test)]
@@ -136,9 +126,17 @@ mod tests {
     fn ecef_of_a_known_point() {
         // On the equator at Greenwich the ECEF X is a + h; at the pole Z is b + h.
         let e = Ellipsoid::GRS80;
-        let p = e.to_ecef(Geodetic { lon: 0.0, lat: 0.0, h: 10.0 });
+        let p = e.to_ecef(Geodetic {
+            lon: 0.0,
+            lat: 0.0,
+            h: 10.0,
+        });
         assert!((p - Vector3::new(e.a + 10.0, 0.0, 0.0)).norm() < 1e-9);
-        let p = e.to_ecef(Geodetic { lon: 0.3, lat: std::f64::consts::FRAC_PI_2, h: 0.0 });
+        let p = e.to_ecef(Geodetic {
+            lon: 0.3,
+            lat: std::f64::consts::FRAC_PI_2,
+            h: 0.0,
+        });
         assert!((p.z - e.a * (1.0 - e.f)).abs() < 1e-6);
     }
 

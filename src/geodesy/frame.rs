@@ -246,7 +246,11 @@ impl GeodeticFrame {
     }
 
     /// The local-level situation of a point given in L: C_L←ENU there and γ there.
-    pub fn exposure_frame(&self, crs: &Crs, local: Vector3<f64>) -> Result<ExposureFrame, GeodesyError> {
+    pub fn exposure_frame(
+        &self,
+        crs: &Crs,
+        local: Vector3<f64>,
+    ) -> Result<ExposureFrame, GeodesyError> {
         let l = self.local();
         let g = self.ellipsoid.to_geodetic(l.to_ecef(local));
         Ok(ExposureFrame {
@@ -256,7 +260,11 @@ impl GeodeticFrame {
     }
 
     /// A point of L in the document's CRS (and height kind).
-    pub fn local_to_document(&self, crs: &Crs, local: Vector3<f64>) -> Result<[f64; 3], GeodesyError> {
+    pub fn local_to_document(
+        &self,
+        crs: &Crs,
+        local: Vector3<f64>,
+    ) -> Result<[f64; 3], GeodesyError> {
         let g = self.ellipsoid.to_geodetic(self.local().to_ecef(local));
         geodetic_to_document(crs, self.heights, self.geoid_undulation_m, g)
     }

@@ -72,7 +72,11 @@ fn c_string(ptr: *const std::os::raw::c_char) -> Option<String> {
         None
     } else {
         // SAFETY: PROJ returns NUL-terminated strings valid for the object's lifetime.
-        Some(unsafe { CStr::from_ptr(ptr) }.to_string_lossy().into_owned())
+        Some(
+            unsafe { CStr::from_ptr(ptr) }
+                .to_string_lossy()
+                .into_owned(),
+        )
     }
 }
 
@@ -151,15 +155,25 @@ impl Crs {
                 )));
             }
             let (mut a, mut b, mut computed, mut inv_f) = (0.0, 0.0, 0, 0.0);
-            if sys::proj_ellipsoid_get_parameters(ctx, ell, &mut a, &mut b, &mut computed, &mut inv_f)
-                == 0
+            if sys::proj_ellipsoid_get_parameters(
+                ctx,
+                ell,
+                &mut a,
+                &mut b,
+                &mut computed,
+                &mut inv_f,
+            ) == 0
                 || !(a > 0.0)
             {
                 return Err(GeodesyError::Proj(crs.last_error()));
             }
             crs.ellipsoid = Ellipsoid {
                 a,
-                f: if inv_f > 0.0 { 1.0 / inv_f } else { 1.0 - b / a },
+                f: if inv_f > 0.0 {
+                    1.0 / inv_f
+                } else {
+                    1.0 - b / a
+                },
             };
             match crs.kind {
                 CrsKind::Projected => {
@@ -294,9 +308,10 @@ impl Crs {
     pub fn from_lon_lat(&self, lon: f64, lat: f64) -> Result<[f64; 2], GeodesyError> {
         match self.kind {
             CrsKind::Geographic => Ok([lon.to_degrees(), lat.to_degrees()]),
-            CrsKind::Projected => {
-                self.trans(sys::PJ_DIRECTION_PJ_INV, [lon.to_degrees(), lat.to_degrees()])
-            }
+            CrsKind::Projected => self.trans(
+                sys::PJ_DIRECTION_PJ_INV,
+                [lon.to_degrees(), lat.to_degrees()],
+            ),
             CrsKind::Geocentric => Err(GeodesyError::Proj(
                 "a geocentric CRS has no horizontal coordinates".into(),
             )),
