@@ -11,7 +11,7 @@ use super::model::Flight;
 use crate::geodesy::attitude::{ExposureFrame, observation_in_local};
 use crate::geodesy::frame::{
     CrsKindName, GeodeticFrame, HeightKind, LocalFrame, document_to_geodetic, matrix_from_rows,
-    meridian_convergence,
+    meridian_convergence, sigma_axes,
 };
 use crate::geodesy::{
     AttitudeConvention, Crs, CrsKind, DEFAULT_IMU_TO_CAMERA, GeodesyError, with_crs,
@@ -31,9 +31,8 @@ pub(super) fn apply(
     frame: &FrameDocument,
     flight: &mut Flight,
 ) -> Result<(), FlightError> {
-    let crs_pointer = || "/frame/crs".to_string();
     with_crs(&frame.crs, |crs| apply_with(doc, frame, crs, flight))
-        .map_err(|e| FlightError::invalid(crs_pointer(), e.to_string()))?
+        .map_err(|e| FlightError::invalid("/frame/crs", e.to_string()))?
 }
 
 fn apply_with(
@@ -160,9 +159,8 @@ fn apply_with(
             continue;
         };
         let at = situation(&g, format!("/exposures/{i}/position"))?;
-        let axes = at.l_from_enu * crate::geodesy::attitude::rz(at.gamma);
         e.position = Some(local.to_local(ellipsoid.to_ecef(g)).into());
-        let (cov, sigma) = rotate_covariance(&axes, e.sigma_position_m);
+        let (cov, sigma) = rotate_covariance(&sigma_axes(&at), e.sigma_position_m);
         e.position_covariance = Some(cov);
         e.sigma_position_m = sigma;
         if let Some(angles) = e.attitude_rad {
@@ -177,8 +175,7 @@ fn apply_with(
         p.xyz = Some(local.to_local(ellipsoid.to_ecef(*g)).into());
         if let Some(sigma) = p.sigma_m {
             let at = situation(g, format!("/ground_points/{j}/xyz"))?;
-            let axes = at.l_from_enu * crate::geodesy::attitude::rz(at.gamma);
-            let (cov, sigma) = rotate_covariance(&axes, sigma);
+            let (cov, sigma) = rotate_covariance(&sigma_axes(&at), sigma);
             p.covariance_m2 = Some(cov);
             p.sigma_m = Some(sigma);
         }

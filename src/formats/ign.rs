@@ -102,12 +102,9 @@ pub fn lambert93_scale(e: f64, n: f64) -> f64 {
 
 /// GRS80 geocentric coordinates of geodetic longitude, latitude (radians) and height (m).
 pub fn grs80_ecef(lon: f64, lat: f64, h: f64) -> [f64; 3] {
-    let nu = GRS80_A / (1.0 - GRS80_E2 * lat.sin().powi(2)).sqrt();
-    [
-        (nu + h) * lat.cos() * lon.cos(),
-        (nu + h) * lat.cos() * lon.sin(),
-        (nu * (1.0 - GRS80_E2) + h) * lat.sin(),
-    ]
+    crate::geodesy::Ellipsoid::GRS80
+        .to_ecef(crate::geodesy::Geodetic { lon, lat, h })
+        .into()
 }
 
 /// The geoid model that turns IGN altitudes into ellipsoidal heights.

@@ -123,17 +123,9 @@ pub fn document_to_geodetic(
         HeightKind::Orthometric => third + undulation,
     };
     match crs.kind() {
-        CrsKind::Geocentric => {
-            let g = crs.ellipsoid().to_geodetic(Vector3::from(p));
-            Ok(Geodetic {
-                h: match heights {
-                    // A geocentric position carries its ellipsoidal height; orthometric
-                    // heights have no meaning for it.
-                    HeightKind::Ellipsoidal | HeightKind::Orthometric => g.h,
-                },
-                ..g
-            })
-        }
+        // A geocentric position carries its ellipsoidal height (validation refuses
+        // orthometric heights with a geocentric CRS).
+        CrsKind::Geocentric => Ok(crs.ellipsoid().to_geodetic(Vector3::from(p))),
         CrsKind::Geographic | CrsKind::Projected => {
             if crs.kind() == CrsKind::Geographic && !(p[1].abs() <= 90.0) {
                 return Err(GeodesyError::Outside(format!(
@@ -228,6 +220,12 @@ pub fn meridian_convergence(crs: &Crs, lon: f64, lat: f64) -> Result<f64, Geodes
     Ok(north.atan2(east))
 }
 
+/// The axes along which a document's sigmas are given at a point, in L: grid E, N, up
+/// (`C_L←ENU · Rz(γ)`) for a projected CRS, east, north, up otherwise (γ = 0).
+pub fn sigma_axes(at: &ExposureFrame) -> Matrix3<f64> {
+    at.l_from_enu * super::attitude::rz(at.gamma)
+}
+
 impl GeodeticFrame {
     pub fn local(&self) -> LocalFrame {
         LocalFrame::at(self.ellipsoid, self.origin_lon, self.origin_lat)
@@ -273,12 +271,6 @@ impl GeodeticFrame {
     pub fn document_to_local(&self, crs: &Crs, p: [f64; 3]) -> Result<Vector3<f64>, GeodesyError> {
         let g = document_to_geodetic(crs, self.heights, self.geoid_undulation_m, p)?;
         Ok(self.local().to_local(self.ellipsoid.to_ecef(g)))
-    }
-
-    /// The axes along which a document's sigmas are given at a point, in L: grid E, N, up
-    /// (`C_L←ENU · Rz(γ)`) for a projected CRS, east, north, up otherwise.
-    pub fn sigma_axes(&self, at: &ExposureFrame) -> Matrix3<f64> {
-        at.l_from_enu * super::attitude::rz(at.gamma)
     }
 
     /// Estimated minus known of a point given in L, along the document's axes: grid
