@@ -22,7 +22,7 @@ fn import(unit: &str, scale: f64, first_day: u32) -> Value {
                 "day": format!("2026-11-{:02}", first_day + k as u32),
                 "flight_id": format!("f{k}"),
                 "boresight": [(0.4859 + noise[k % 5]) * scale, (0.0628 + noise[(k + 1) % 5]) * scale, kappa * scale],
-                "boresight_sigma": [0.001 * scale; 3],
+                "boresight_sigma": vec![0.001 * scale; 3],
                 "eo_std_position_m": [0.1, 0.1, 0.1],
             })
         })

@@ -11,7 +11,7 @@ use std::time::Duration;
 use axum::Router;
 use axum::body::Bytes;
 use axum::http::HeaderMap;
-use axum::routing::post;
+use axum::routing;
 use hmac::{Hmac, KeyInit, Mac};
 use serde_json::{Value, json};
 use service_support::{TestServer, assert_problem, sxb_named};
@@ -35,7 +35,7 @@ type Inbox = Arc<Mutex<Vec<Received>>>;
 async fn receiver(port: u16, inbox: Inbox) -> tokio::task::JoinHandle<()> {
     let app = Router::new().route(
         "/hook",
-        post(move |headers: HeaderMap, body: Bytes| {
+        routing::post(move |headers: HeaderMap, body: Bytes| {
             let inbox = inbox.clone();
             async move {
                 let header = |name: &str| {

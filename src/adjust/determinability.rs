@@ -28,15 +28,16 @@ pub fn check(problem: &Problem) -> Result<(), AdjustError> {
     let deps = linear_dependencies(&problem.self_calibration, flight.camera.format_mm);
     if let Some((name, on)) = deps.first() {
         let names: Vec<String> = deps.iter().map(|(n, _)| n.clone()).collect();
+        let message = format!(
+            "self-calibration terms are linearly dependent over the format: {name} is a combination of {}; \
+             leave out {} (full ebner12 and brown together are singular: brown.b1 = (ebner12.b1 + c·brown.dc)/2)",
+            on.join(", "),
+            names.join(", ")
+        );
         return Err(AdjustError::undetermined(
             Some("/adjustment/self_calibration"),
             names,
-            format!(
-                "self-calibration terms are linearly dependent over the format: {name} is a combination of {}; \
-                 leave out {} (full ebner12 and brown together are singular: brown.b1 = (ebner12.b1 + c·brown.dc)/2)",
-                on.join(", "),
-                names.join(", ")
-            ),
+            message,
         ));
     }
     check_geometry(problem)

@@ -231,7 +231,8 @@ impl<S: RequiredScope + Send> FromRequestParts<AppState> for Authorized<S> {
         let header = parts
             .headers
             .get(AUTHORIZATION)
-            .and_then(|v| v.to_str().ok());
+            .and_then(|v| v.to_str().ok())
+            .map(str::to_owned);
         let installation =
             match axum::extract::RawPathParams::from_request_parts(parts, state).await {
                 Ok(params) => params
@@ -243,7 +244,7 @@ impl<S: RequiredScope + Send> FromRequestParts<AppState> for Authorized<S> {
         let (principal, grants) =
             state
                 .auth
-                .authorize(header, S::SCOPE, installation.as_deref())?;
+                .authorize(header.as_deref(), S::SCOPE, installation.as_deref())?;
         if let Principal::Token(name) = &principal {
             tracing::Span::current().record("principal", name.as_str());
         }

@@ -118,6 +118,8 @@ mod tests {
                 document: b"{\"format\": 1}".to_vec(),
             },
             installation_settings: Default::default(),
+            suspect: false,
+            transient_failures: 0,
         };
         let err = run_engine(&job, &FlightDefaults::default()).unwrap_err();
         assert!(

@@ -332,8 +332,10 @@ pub fn render(result: &AdjustmentResult, unit: DisplayUnit, day: Option<&ReportD
             .iter()
             .map(|o| {
                 vec![
-                    esc(&o.exposure),
-                    esc(&o.point),
+                    esc(&o.group),
+                    esc(o.exposure.as_deref().unwrap_or("")),
+                    esc(o.point.as_deref().unwrap_or("")),
+                    esc(o.component.as_deref().unwrap_or("")),
                     num(Some(o.normalized_residual), 2),
                     if o.removed {
                         "removed".into()
@@ -345,7 +347,7 @@ pub fn render(result: &AdjustmentResult, unit: DisplayUnit, day: Option<&ReportD
             .collect();
         body.push_str(&table(
             "flagged",
-            &["exposure", "point", "w", "action"],
+            &["group", "exposure", "point", "component", "w", "action"],
             &rows,
         ));
     }
