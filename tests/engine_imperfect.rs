@@ -130,7 +130,11 @@ fn a_flight_nothing_of_which_can_be_oriented_is_refused_before_ingest() {
         *n += 1;
         *n <= 2
     });
-    assert!(ids.iter().all(|i| per.get(i).copied().unwrap_or(0) <= 2));
+    // At most two rays per exposure are left: no exposure can be resected.
+    for i in &ids {
+        let kept = doc.observations.iter().filter(|o| &o.exposure == i).count();
+        assert!(kept <= 2, "{i}: {kept} observations left");
+    }
     doc.adjustment.as_mut().unwrap().boresight = Some(dgcal::flight::BoresightMode::None);
     let flight = validate_document(&doc, &Default::default()).unwrap();
     let e = preflight(&flight).unwrap_err();

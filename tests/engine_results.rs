@@ -258,7 +258,12 @@ fn eliminate_insignificant_drops_the_planted_zero_offsets_and_keeps_c0() {
 
 #[test]
 fn eo_differences_match_the_simulated_gnss_ins_errors() {
-    let sim = day(&fixed_noise(), 4, 38);
+    // The control-only AT's own error must be small against the 0.06 m tolerance: with the
+    // paper's GCP rays alone its projection centres are off by h·σ_angle ≈ 0.3 m horizontally.
+    let mut options = fixed_noise();
+    options.tie_points_per_image = 20;
+    options.image_sigma_mm = 0.001;
+    let sim = day(&options, 4, 38);
     let r = run(&sim.document);
     let eo = &r.eo_differences;
     assert!(eo.available);
@@ -297,8 +302,9 @@ fn a_planted_brown_deformation_is_recovered() {
     options.deformation_um = 0.0;
     options.tie_points_per_image = 12;
     let mut sim = day(&options, 2, 39);
-    // About 12 µm radial at the format's corner (r ≈ 160 mm).
-    let k1 = -3.0e-9;
+    // About 33 µm radial at the format's corner (r ≈ 160 mm): with σ(k1) ≈ 1e-9 on this
+    // block, t ≈ 8.
+    let k1 = -8.0e-9;
     plant_brown(&mut sim, &[("k1", k1)]);
     let mut doc = sim.document.clone();
     doc.adjustment.as_mut().unwrap().self_calibration = Some(vec![SelfCalibrationSpec::Subset {

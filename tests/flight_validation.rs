@@ -94,11 +94,11 @@ fn semantic_rules() {
         ),
         (
             Box::new(|d| d["exposures"][0]["sigma_position_m"] = json!([0.1, -0.1, 0.1])),
-            "/exposures/0/sigma_position_m",
+            "/exposures/0/sigma_position_m/1",
         ),
         (
             Box::new(|d| d["ground_points"][2]["sigma_m"] = json!([0.0, 0.01, 0.01])),
-            "/ground_points/2/sigma_m",
+            "/ground_points/2/sigma_m/0",
         ),
         (
             Box::new(|d| d["exposures"][1]["id"] = json!("1001")),

@@ -173,13 +173,7 @@ async fn concurrent_large_bodies_wait_for_room_in_the_memory_budget() {
                 .as_u16()
         })
     };
-    assert_eq!(
-        server
-            .get(&format!("/v1/installations/{INSTALLATION}/flights"), None)
-            .await
-            .0,
-        200
-    );
+    assert_eq!(server.get("/v1/installations", None).await.0, 200);
     tokio::time::sleep(Duration::from_millis(500)).await;
     assert!(!waiting.is_finished(), "the second body must wait for room");
     // The first body completes (as a refused document) and frees its room.

@@ -528,9 +528,11 @@ async fn overload_and_request_timeouts_answer_503_with_retry_after() {
     .await;
     let mut stalled = stalled_post(&server).await;
     tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    // The probes pass outside the limit (a busy service is alive): the API sheds.
+    assert_eq!(server.get("/healthz", None).await.0, 200);
     let response = server
         .client
-        .get(server.url("/healthz"))
+        .get(server.url("/v1/installations"))
         .send()
         .await
         .unwrap();
@@ -555,7 +557,7 @@ async fn overload_and_request_timeouts_answer_503_with_retry_after() {
     drop(stalled);
     tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     assert_eq!(
-        server.get("/healthz", None).await.0,
+        server.get("/v1/installations", None).await.0,
         200,
         "the slot is free again"
     );

@@ -128,12 +128,14 @@ fn a_grossly_failing_sigma0_excludes_the_day_by_the_acceptance_threshold() {
 
 #[test]
 fn a_warning_does_not_keep_a_day_out_of_the_cusum() {
-    // κ steps by 0.002 gon (about the day-to-day scatter) from day 10 on, and every day after
-    // the step fails its σ0 test. Too small for the outlier and χ² tests, it is the CUSUM's to
-    // find; before issue 12 any flag, a warning too, kept a day out of the CUSUM.
+    // κ steps by 0.004 gon (about twice the day-to-day scatter) from day 10 on, and every day
+    // after the step fails its σ0 test. Too small for the outlier and χ² tests, it is the
+    // CUSUM's to find; before issue 12 any flag, a warning too, kept a day out of the CUSUM.
+    // (A step of one scatter is absorbed by the self-starting reference, which takes in each
+    // accepted day, before the sum reaches h = 7.)
     let mut days = days(50);
     for d in days.iter_mut().skip(10) {
-        d.boresight_rad[2] += 0.002 * GON;
+        d.boresight_rad[2] += 0.004 * GON;
         d.sigma0 = Some(sigma0(1.3, false));
     }
     let r = report(&days, &StabilityOptions::default());

@@ -344,11 +344,8 @@ async fn jobs_are_listed_with_filters_and_pages_and_a_changed_document_names_its
     let next = page["next"].as_str().unwrap().to_string();
     let (_, page2) = server.get(&next, None).await;
     assert_eq!(ids(&page2), ["3", "1"]);
-    let (_, page3) = server.get(page2["next"].as_str().unwrap(), None).await;
-    assert!(
-        ids(&page3).is_empty() && page3.get("next").is_none(),
-        "{page3}"
-    );
+    // The last page: no link to an empty one.
+    assert!(page2.get("next").is_none(), "{page2}");
     let (_, done) = server
         .get("/v1/jobs?state=succeeded&since=2000-01-01", None)
         .await;

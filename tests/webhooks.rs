@@ -252,12 +252,25 @@ async fn deliveries_survive_a_receiver_that_is_down_and_are_signed() {
         assert_eq!(r.signature, expected_signature(&r.body), "{r:?}");
     }
 
-    // A job that fails for good raises job_failed.
+    // A job that fails for good raises job_failed. A flight that cannot be adjusted is refused
+    // at ingest (issue 10), so the failure comes from a rerun whose options the engine refuses
+    // (full Ebner and Brown together are singular; a rerun's options are validated, the
+    // determinability is the engine's).
     let mut doc = sxb_named("sxb-w-op0");
     doc["installation"] = INSTALLATION.into();
     doc["flight_id"] = "brown-on-five-images".into();
-    doc["adjustment"]["self_calibration"] = json!(["ebner12", "brown"]);
     let (status, body) = server.post_flight(INSTALLATION, &doc, None).await;
+    assert_eq!(status, 202, "{body}");
+    let done = server.wait_for_job(body["job"].as_i64().unwrap()).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let (status, body) = server
+        .post_raw(
+            &format!("/v1/installations/{INSTALLATION}/flights/brown-on-five-images/rerun"),
+            serde_json::to_vec(&json!({"adjustment": {"self_calibration": ["ebner12", "brown"]}}))
+                .unwrap(),
+            None,
+        )
+        .await;
     assert_eq!(status, 202, "{body}");
     let done = server.wait_for_job(body["job"].as_i64().unwrap()).await;
     assert_eq!(done["state"], "failed", "{done}");

@@ -40,12 +40,19 @@ fn redundancy_numbers_sum_to_the_redundancy() {
         for g in ObservationGroup::ALL {
             assert!(stats.iter().any(|s| s.group == g), "{g:?}");
         }
-        assert!(
-            stats
-                .iter()
-                .flat_map(|s| s.redundancy.iter().copied())
-                .all(|r| (-1e-9..=1.0 + 1e-9).contains(&r))
-        );
+        // rᵢ = 1 − hᵢ is computed as a difference: a ray of a two-ray tie point along the
+        // base (rᵢ ≈ 0) comes out at −5e-8; a wrong Qvv would be off by far more.
+        for s in &stats {
+            for r in &s.redundancy {
+                assert!(
+                    (-1e-6..=1.0 + 1e-6).contains(r),
+                    "{:?} exposure {:?} point {:?}: rᵢ = {r} ({tie_points} tie points per image)",
+                    s.group,
+                    s.exposure,
+                    s.point
+                );
+            }
+        }
     }
 }
 
