@@ -156,6 +156,7 @@ async fn tokens_and_scopes_give_401_and_403() {
         name: name.into(),
         sha256: sha256_hex(secret.as_bytes()),
         scopes,
+        installations: None,
     };
     let server = TestServer::start(|s| {
         s.auth.tokens = vec![
@@ -176,6 +177,26 @@ async fn tokens_and_scopes_give_401_and_403() {
         .post_flight(INSTALLATION, &doc, Some("reader-secret"))
         .await;
     assert_problem(status, &body, 403, None);
+    // Ingest alone does not create installations.
+    let (status, body) = server
+        .post_flight(INSTALLATION, &doc, Some("pipeline-secret"))
+        .await;
+    assert_problem(status, &body, 403, None);
+    assert!(
+        body["detail"]
+            .as_str()
+            .unwrap()
+            .contains("create_installations"),
+        "{body}"
+    );
+    let (status, _) = server
+        .put(
+            &format!("/v1/installations/{INSTALLATION}"),
+            &json!({}),
+            Some("ops-secret"),
+        )
+        .await;
+    assert_eq!(status, 200);
     let (status, body) = server
         .post_flight(INSTALLATION, &doc, Some("pipeline-secret"))
         .await;
@@ -507,9 +528,11 @@ async fn overload_and_request_timeouts_answer_503_with_retry_after() {
     .await;
     let mut stalled = stalled_post(&server).await;
     tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    // The probes pass outside the limit (a busy service is alive): the API sheds.
+    assert_eq!(server.get("/healthz", None).await.0, 200);
     let response = server
         .client
-        .get(server.url("/healthz"))
+        .get(server.url("/v1/installations"))
         .send()
         .await
         .unwrap();
@@ -534,7 +557,7 @@ async fn overload_and_request_timeouts_answer_503_with_retry_after() {
     drop(stalled);
     tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     assert_eq!(
-        server.get("/healthz", None).await.0,
+        server.get("/v1/installations", None).await.0,
         200,
         "the slot is free again"
     );

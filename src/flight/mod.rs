@@ -7,6 +7,8 @@ mod error;
 mod frame;
 mod model;
 mod options;
+mod plausibility;
+mod shape;
 mod validate;
 
 pub use document::{

@@ -20,7 +20,7 @@ use chrono::{NaiveDate, Utc};
 use serde::{Deserialize, Serialize};
 
 use super::AppState;
-use super::auth::{Admin, Authorized, Ingest, Principal, Read};
+use super::auth::{Admin, Authorized, ImportCalibrations, Principal, Read};
 use super::body::{JsonBody, decode};
 use super::error::ApiError;
 use super::installations::valid_name;
@@ -85,7 +85,10 @@ async fn blocking<R: Send + 'static>(
 
 /// After a write (inside its [`ChangeGuard`](crate::monitoring::ChangeGuard)): keep the
 /// recommendation as issued if it changed. The DG forecasts follow in the background.
-async fn refresh_recommendation(state: &AppState, installation: &str) -> Result<(), ApiError> {
+pub(super) async fn refresh_recommendation(
+    state: &AppState,
+    installation: &str,
+) -> Result<(), ApiError> {
     let inputs = load(state, installation).await?;
     let unit = inputs.unit;
     let report = blocking(move || inputs.report(&inputs.options(None, None, None))).await?;
@@ -268,7 +271,7 @@ fn import_records(installation: &str, body: ImportBody) -> Result<Vec<DayRecord>
 pub async fn import_calibrations(
     State(state): State<AppState>,
     Path(installation): Path<String>,
-    _auth: Authorized<Ingest>,
+    _auth: Authorized<ImportCalibrations>,
     JsonBody(body): JsonBody,
 ) -> Result<Json<Imported>, ApiError> {
     if !valid_name(&installation) {
@@ -300,7 +303,8 @@ struct ReviewBody {
     reason: String,
 }
 
-fn reviewer(principal: &Principal) -> String {
+/// Who did it, for the audit trails: the token's name, or "anonymous".
+pub(super) fn reviewer(principal: &Principal) -> String {
     match principal {
         Principal::Token(name) => name.clone(),
         Principal::Open | Principal::Anonymous => "anonymous".to_string(),

@@ -17,6 +17,7 @@ mod geodetic;
 mod noise;
 mod paper;
 mod paper_day;
+pub mod plant;
 pub mod projection;
 mod scenario;
 mod truth;
