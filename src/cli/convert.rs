@@ -6,11 +6,10 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::flight::{AngleUnit, FlightDefaults, validate_document};
+use crate::flight::{FlightDefaults, validate_document};
 use crate::formats::{
-    self, ConvertOptions, FormatError, InputFile, Profile, ReadOptions, eo_table::TableOptions,
-    geoid_grid::GeoidGrid, ign::Geoid, ign::IgnHeights, metashape::ProjectOptions, patb::ImageUnit,
-    profile,
+    self, ConvertOptions, FormatError, InputFile, Profile, ReadOptions, profile,
+    request::{ConvertRequest, GeoidSource, ProfileSource},
 };
 
 #[derive(Debug, clap::Args)]
@@ -113,17 +112,16 @@ fn read_inputs(args: &ConvertArgs) -> Result<Vec<InputFile>, String> {
     Ok(out)
 }
 
+/// The flags as a [`ConvertRequest`] (the multipart ingest builds the same from its fields);
+/// the geoid grid and a profile file are read here.
 fn options(args: &ConvertArgs) -> Result<(ReadOptions, ConvertOptions), FormatError> {
     let geoid = match (&args.geoid, args.geoid_undulation_m) {
-        (Some(path), None) => {
-            let bytes = std::fs::read(path)
-                .map_err(|e| FormatError::Usage(format!("{}: {e}", path.display())))?;
-            Some(Geoid::Grid(GeoidGrid::read(
-                &path.display().to_string(),
-                &bytes,
-            )?))
-        }
-        (None, Some(n)) => Some(Geoid::Constant(n)),
+        (Some(path), None) => Some(GeoidSource::Grid {
+            name: path.display().to_string(),
+            bytes: std::fs::read(path)
+                .map_err(|e| FormatError::Usage(format!("{}: {e}", path.display())))?,
+        }),
+        (None, Some(n)) => Some(GeoidSource::Constant(n)),
         (None, None) => None,
         (Some(_), Some(_)) => {
             return Err(FormatError::Usage(
@@ -133,12 +131,12 @@ fn options(args: &ConvertArgs) -> Result<(ReadOptions, ConvertOptions), FormatEr
     };
     let profile = match &args.profile {
         None => None,
-        Some(p) if p.ends_with(".toml") => {
-            let text =
-                std::fs::read_to_string(p).map_err(|e| FormatError::Usage(format!("{p}: {e}")))?;
-            Some(Profile::parse(p, &text)?)
-        }
-        Some(name) => Some(Profile::built_in(name)?),
+        Some(p) if p.ends_with(".toml") => Some(ProfileSource::File {
+            name: p.clone(),
+            text: std::fs::read_to_string(p)
+                .map_err(|e| FormatError::Usage(format!("{p}: {e}")))?,
+        }),
+        Some(name) => Some(ProfileSource::Named(name.clone())),
     };
     let triple = |flag: &str, v: &Option<Vec<f64>>| -> Result<Option<[f64; 3]>, FormatError> {
         match v.as_deref() {
@@ -149,55 +147,22 @@ fn options(args: &ConvertArgs) -> Result<(ReadOptions, ConvertOptions), FormatEr
             ))),
         }
     };
-    let angle_unit = match args.angle_unit.as_str() {
-        "deg" => AngleUnit::Deg,
-        "gon" => AngleUnit::Gon,
-        "rad" => AngleUnit::Rad,
-        other => {
-            return Err(FormatError::Usage(format!(
-                "--angle-unit {other:?}: expected deg, gon or rad"
-            )));
-        }
-    };
-    let patb_unit = match args.patb_unit.as_deref() {
-        None => None,
-        Some("um" | "micron" | "µm") => Some(ImageUnit::Micron),
-        Some("mm") => Some(ImageUnit::Millimetre),
-        Some(other) => {
-            return Err(FormatError::Usage(format!(
-                "--patb-unit {other:?}: expected um or mm"
-            )));
-        }
-    };
-    let read = ReadOptions {
-        profile,
-        table: TableOptions {
-            applied_boresight: triple("applied-boresight", &args.applied_boresight)?,
-            crs: args.crs.clone(),
-        },
-        project: ProjectOptions {
-            chunk: args.chunk.clone(),
-            ignore_camera_references: false,
-        },
-        ign: IgnHeights {
-            geoid,
-            keep_linear_alteration: false,
-        },
-        pixel_mm: args.pixel_size_um.map(|u| u * 1e-3),
-        lever_arm_m: triple("lever-arm", &args.lever_arm)?.unwrap_or([0.0; 3]),
-        patb_unit,
-    };
-    let convert = ConvertOptions {
+    ConvertRequest {
         installation: args.installation.clone(),
         flight_id: args.flight_id.clone(),
         day: args.day.clone(),
         crs: args.crs.clone(),
-        angle_unit,
-        sigma_image_mm: args.sigma_image_um.map(|u| u * 1e-3),
-        pixel_mm: args.pixel_size_um.map(|u| u * 1e-3),
-        ..Default::default()
-    };
-    Ok((read, convert))
+        geoid,
+        profile,
+        applied_boresight: triple("applied-boresight", &args.applied_boresight)?,
+        pixel_size_um: args.pixel_size_um,
+        sigma_image_um: args.sigma_image_um,
+        lever_arm: triple("lever-arm", &args.lever_arm)?,
+        patb_unit: args.patb_unit.clone(),
+        chunk: args.chunk.clone(),
+        angle_unit: args.angle_unit.clone(),
+    }
+    .options()
 }
 
 /// Runs `dgcal convert`.

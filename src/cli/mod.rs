@@ -28,7 +28,7 @@ pub enum Command {
     /// Write simulated calibration flights with their truth.
     Simulate(simulate::SimulateArgs),
     /// Convert production files (Metashape, PAT-B, IGN, EO tables, SBET, ODM) into a flight.
-    Convert(convert::ConvertArgs),
+    Convert(Box<convert::ConvertArgs>),
     /// Write a stored result in a production format (calibration XML, PAT-B, POSPac, IE).
     Export(export::ExportArgs),
 }
@@ -40,7 +40,7 @@ pub fn run() -> std::process::ExitCode {
         Command::Serve(args) => serve::run(args),
         Command::Adjust(args) => adjust::run(args),
         Command::Simulate(args) => simulate::run(args),
-        Command::Convert(args) => convert::run(args),
+        Command::Convert(args) => convert::run(*args),
         Command::Export(args) => export::run(args),
     }
 }

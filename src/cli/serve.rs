@@ -75,30 +75,6 @@ pub fn error_chain(error: &anyhow::Error) -> String {
     out
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[derive(Debug, thiserror::Error)]
-    #[error("database: {0}")]
-    struct Wrapper(#[source] std::io::Error);
-
-    #[test]
-    fn each_cause_is_printed_once() {
-        let io = std::io::Error::other("attempt to write a readonly database");
-        let e = anyhow::Error::new(Wrapper(io)).context("opening the database sqlite://x");
-        assert_eq!(
-            error_chain(&e),
-            "opening the database sqlite://x: database: attempt to write a readonly database"
-        );
-        assert_eq!(
-            format!("{e:#}").matches("readonly").count(),
-            2,
-            "what {{:#}} does"
-        );
-    }
-}
-
 /// Cancels on Ctrl-C or SIGTERM (what `docker stop` sends).
 async fn on_signal(shutdown: CancellationToken) {
     let interrupt = tokio::signal::ctrl_c();
@@ -123,4 +99,28 @@ async fn on_signal(shutdown: CancellationToken) {
     let _ = interrupt.await;
     tracing::info!("shutting down");
     shutdown.cancel();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("database: {0}")]
+    struct Wrapper(#[source] std::io::Error);
+
+    #[test]
+    fn each_cause_is_printed_once() {
+        let io = std::io::Error::other("attempt to write a readonly database");
+        let e = anyhow::Error::new(Wrapper(io)).context("opening the database sqlite://x");
+        assert_eq!(
+            error_chain(&e),
+            "opening the database sqlite://x: database: attempt to write a readonly database"
+        );
+        assert_eq!(
+            format!("{e:#}").matches("readonly").count(),
+            2,
+            "what {{:#}} does"
+        );
+    }
 }

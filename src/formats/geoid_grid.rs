@@ -210,7 +210,7 @@ impl GeoidGrid {
             .chunks_exact(4)
             .skip(1)
             .find(|k| k[0] == 1025)
-            .map_or(true, |k| k[3] != 2);
+            .is_none_or(|k| k[3] != 2);
         let half = if area { 0.5 } else { 0.0 };
         let origin = [
             tie[3] + (half - tie[0]) * scale[0],

@@ -20,6 +20,7 @@ pub mod odm;
 pub mod parts;
 pub mod patb;
 pub mod profile;
+pub mod request;
 pub mod sbet;
 pub mod text;
 mod xml;

@@ -127,14 +127,15 @@ pub fn document_to_geodetic(
         // orthometric heights with a geocentric CRS).
         CrsKind::Geocentric => Ok(crs.ellipsoid().to_geodetic(Vector3::from(p))),
         CrsKind::Geographic | CrsKind::Projected => {
-            if crs.kind() == CrsKind::Geographic && !(p[1].abs() <= 90.0) {
+            // NaN is outside too.
+            if crs.kind() == CrsKind::Geographic && (p[1].is_nan() || p[1].abs() > 90.0) {
                 return Err(GeodesyError::Outside(format!(
                     "latitude {} is outside ±90° (coordinates are [lon, lat, h])",
                     p[1]
                 )));
             }
             let (lon, lat) = crs.to_lon_lat([p[0], p[1]])?;
-            if !(lat.abs() <= std::f64::consts::FRAC_PI_2) {
+            if lat.is_nan() || lat.abs() > std::f64::consts::FRAC_PI_2 {
                 return Err(GeodesyError::Outside(format!(
                     "maps to latitude {:.3}°, outside ±90°",
                     lat.to_degrees()

@@ -163,7 +163,8 @@ impl Crs {
                 &mut computed,
                 &mut inv_f,
             ) == 0
-                || !(a > 0.0)
+                || a.is_nan()
+                || a <= 0.0
             {
                 return Err(GeodesyError::Proj(crs.last_error()));
             }

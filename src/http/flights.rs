@@ -2,7 +2,7 @@
 
 use axum::Json;
 use axum::extract::rejection::QueryRejection;
-use axum::extract::{Path, Query, State};
+use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -14,6 +14,7 @@ use super::AppState;
 use super::auth::{Authorized, Ingest, Read, scope_name};
 use super::body::{JsonBody, decode, ensure_json};
 use super::error::ApiError;
+use super::native_ingest;
 use crate::flight::{
     AdjustmentDocument, FlightDefaults, merge_adjustment, parse_document, validate_document,
 };
@@ -126,7 +127,7 @@ async fn installation_defaults(
 /// Stores a flight document and queues its adjustment.
 #[utoipa::path(post, path = "/v1/installations/{installation}/flights", tag = "flights",
     params(("installation" = String, Path, description = "installation name")),
-    request_body(content = Object, description = "a dgcal.flight/1 document", content_type = "application/json"),
+    request_body(content = Object, description = "a dgcal.flight/1 document; or multipart/form-data with the native files named by role (eo, measurements, control, camera, project; geoid, profile) and the fields of `dgcal convert` (format, flight_id, day, crs, …; api-v1.md, \"Ingest of native files\")", content_type = "application/json"),
     responses(
         (status = 202, description = "stored and queued", body = Accepted),
         (status = 200, description = "the same document again: its job", body = Accepted),
@@ -138,13 +139,29 @@ pub async fn post_flight(
     State(state): State<AppState>,
     Path(installation): Path<String>,
     auth: Authorized<Ingest>,
-    JsonBody(body): JsonBody,
+    request: Request,
 ) -> Result<Response, ApiError> {
     let defaults = match installation_defaults(&state, &installation).await? {
         Some(defaults) => defaults,
         // The first flight creates the installation: a right of its own.
         None if auth.allows(Scope::CreateInstallations) => FlightDefaults::clone(&state.defaults),
         None => return Err(ApiError::Forbidden(scope_name(Scope::CreateInstallations))),
+    };
+    // Native files (multipart) become the document JSON ingest would have received.
+    let (body, sources) = if native_ingest::is_multipart(request.headers()) {
+        let multipart = Multipart::from_request(request, &state)
+            .await
+            .map_err(|e| ApiError::Unparseable(e.body_text()))?;
+        let converted =
+            native_ingest::convert(multipart, &installation, state.settings.body_limit_bytes)
+                .await?;
+        (
+            axum::body::Bytes::from(converted.document),
+            converted.sources,
+        )
+    } else {
+        let JsonBody(body) = JsonBody::from_request(request, &state).await?;
+        (body, Vec::new())
     };
     let bytes = body.len();
     let checked = check(body.clone(), installation.clone(), defaults).await?;
@@ -158,8 +175,9 @@ pub async fn post_flight(
     };
     let outcome = state
         .store
-        .ingest_flight(
+        .ingest_flight_with_sources(
             &flight,
+            &sources,
             state.settings.queue_bound,
             state.settings.max_attempts,
         )

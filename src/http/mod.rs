@@ -14,10 +14,12 @@ pub mod error;
 pub mod flights;
 pub mod installations;
 pub mod jobs;
+pub mod native_ingest;
 pub mod ops;
 pub mod overview;
 pub mod reports;
 pub mod server;
+pub mod sources;
 pub mod stability;
 pub mod webhooks;
 pub mod withdrawals;
@@ -96,6 +98,7 @@ impl AppState {
     info(title = "dgcal", description = "GNSS/INS camera system calibration monitoring (api-v1)"),
     paths(
         flights::post_flight, flights::list_flights, flights::get_result, flights::result_history, flights::rerun,
+        sources::list_sources, sources::get_source,
         jobs::get_job,
         installations::put_installation, installations::get_installation, installations::list_installations,
         ops::healthz, ops::readyz, ops::metrics_text, ops::openapi,
@@ -106,7 +109,7 @@ impl AppState {
     components(schemas(
         flights::Accepted, flights::RerunRequest, jobs::JobStatus,
         crate::store::Installation, crate::store::InstallationSettings, crate::store::PriorSettings,
-        crate::store::FlightSummary, crate::store::ResultSummary,
+        crate::store::FlightSummary, crate::store::ResultSummary, crate::store::sources::SourceSummary,
     )),
     modifiers(&BearerAuth),
 )]
@@ -138,6 +141,7 @@ pub fn app(state: AppState) -> Router {
         .merge(ops::router())
         .merge(stability::router())
         .merge(withdrawals::router())
+        .merge(sources::router())
         .merge(webhooks::router())
         .merge(reports::router())
         .merge(overview::router())

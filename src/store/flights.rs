@@ -136,6 +136,19 @@ impl Store {
         queue_bound: u64,
         max_attempts: u32,
     ) -> Result<IngestOutcome, StoreError> {
+        self.ingest_flight_with_sources(flight, &[], queue_bound, max_attempts)
+            .await
+    }
+
+    /// [`Self::ingest_flight`] with the native files the document was converted from, stored
+    /// in the same transaction (only with a new flight: a repeat keeps the first sources).
+    pub async fn ingest_flight_with_sources(
+        &self,
+        flight: &NewFlight<'_>,
+        sources: &[super::sources::SourceFile],
+        queue_bound: u64,
+        max_attempts: u32,
+    ) -> Result<IngestOutcome, StoreError> {
         let Backend::Sqlite(pool) = &self.backend;
         let mut tx = pool.begin_with(BEGIN_WRITE).await?;
         let existing = sqlx::query(
@@ -195,6 +208,7 @@ impl Store {
         .bind(flight.sha256)
         .fetch_one(&mut *tx)
         .await?;
+        super::sources::insert(&mut tx, row_id, sources).await?;
         let job = insert_job(&mut tx, row_id, max_attempts, None).await?;
         // Acknowledge only what lands in the file a restart opens.
         self.check_file()?;

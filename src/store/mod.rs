@@ -23,6 +23,7 @@ mod installations;
 pub mod job_list;
 mod jobs;
 pub(crate) mod results;
+pub mod sources;
 pub mod stability;
 pub mod webhooks;
 pub mod withdrawals;

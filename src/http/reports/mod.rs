@@ -71,7 +71,7 @@ pub async fn flight_report(
         let day = report
             .days
             .iter()
-            .find(|d| d.flights.iter().any(|f| *f == result.flight_id));
+            .find(|d| d.flights.contains(&result.flight_id));
         flight::render(&result, unit, day)
     })
     .await
