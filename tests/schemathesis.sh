@@ -13,7 +13,11 @@ TIME_LIMIT="${TIME_LIMIT:-900}"
 PORT="${PORT:-18080}"
 
 if ! command -v schemathesis >/dev/null && ! command -v st >/dev/null; then
-    python3 -m pip install -q --disable-pip-version-check "schemathesis>=3.30,<4"
+    # hypothesis 6.13x still has what schemathesis 3 calls (conjecture.utils.many).
+    pkgs=("schemathesis==3.39.16" "hypothesis==6.130.0")
+    python3 -m pip install -q --disable-pip-version-check "${pkgs[@]}" 2>/dev/null \
+        || python3 -m pip install -q --disable-pip-version-check --break-system-packages "${pkgs[@]}" \
+        || { echo "schemathesis: cannot be installed here (pip)" >&2; exit 3; }
 fi
 ST="$(command -v st || command -v schemathesis)"
 
@@ -21,7 +25,7 @@ cargo build --locked --quiet --bin dgcal
 work="$(mktemp -d)"
 trap 'kill "${server_pid:-0}" 2>/dev/null || true; wait "${server_pid:-0}" 2>/dev/null || true; rm -rf "$work"' EXIT
 
-DGCAL_START_WORKERS=false ./target/debug/dgcal serve \
+DGCAL_START_WORKERS=false "${CARGO_TARGET_DIR:-target}/debug/dgcal" serve \
     --listen "127.0.0.1:${PORT}" --database "sqlite://${work}/dgcal.sqlite3" \
     >"$work/server.log" 2>&1 &
 server_pid=$!
@@ -34,6 +38,7 @@ curl -fsS "http://127.0.0.1:${PORT}/readyz" >/dev/null || { cat "$work/server.lo
 # not_a_server_error: no 5xx; response_schema_conformance: bodies match the schema;
 # status_code_conformance: only documented statuses.
 timeout "$TIME_LIMIT" "$ST" run "http://127.0.0.1:${PORT}/openapi.json" \
+    --experimental=openapi-3.1 \
     --checks not_a_server_error,response_schema_conformance \
     --hypothesis-max-examples "$MAX_EXAMPLES" \
     --hypothesis-derandomize \
