@@ -460,6 +460,45 @@ async fn operations_endpoints() {
         ("/v1/installations/{installation}/events", "post"),
         ("/v1/installations/{installation}/events", "get"),
         ("/v1/installations/{installation}/recommendation", "get"),
+        ("/v1/jobs", "get"),
+        ("/v1/overview", "get"),
+        ("/v1/installations/{installation}/settings/history", "get"),
+        (
+            "/v1/installations/{installation}/flights/{flight_id}/withdraw",
+            "post",
+        ),
+        (
+            "/v1/installations/{installation}/flights/{flight_id}/restore",
+            "post",
+        ),
+        (
+            "/v1/installations/{installation}/flights/{flight_id}/history",
+            "get",
+        ),
+        (
+            "/v1/installations/{installation}/flights/{flight_id}/sources",
+            "get",
+        ),
+        (
+            "/v1/installations/{installation}/flights/{flight_id}/sources/{position}",
+            "get",
+        ),
+        (
+            "/v1/installations/{installation}/flights/{flight_id}/report.html",
+            "get",
+        ),
+        ("/v1/installations/{installation}/report.html", "get"),
+        ("/v1/installations/{installation}/webhooks", "post"),
+        ("/v1/installations/{installation}/webhooks", "get"),
+        ("/v1/installations/{installation}/webhooks/{id}", "delete"),
+        (
+            "/v1/installations/{installation}/webhooks/{id}/deliveries",
+            "get",
+        ),
+        (
+            "/v1/installations/{installation}/webhooks/{id}/test",
+            "post",
+        ),
     ] {
         assert!(
             openapi["paths"][path][method].is_object(),

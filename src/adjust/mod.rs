@@ -25,6 +25,7 @@ pub mod problem;
 mod reduced_factor;
 mod resection;
 pub mod result;
+pub mod robust;
 pub mod rotation;
 mod schur;
 mod screen;
@@ -46,7 +47,7 @@ use result::{Convergence, ObservationCounts};
 use statistics::cofactors_and_statistics;
 use summary::Adjusted;
 
-use crate::flight::Flight;
+use crate::flight::{Flight, RobustMethod};
 
 /// At most this many times are points behind a camera or undetermined left out and the flight
 /// adjusted again.
@@ -73,6 +74,17 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         solution = solver::solve(&problem, solution.state.clone())?;
         adjustments += 1;
     }
+
+    // Robust re-weighting first: variance components and snooping then work on its weights.
+    let robust = match opts.robust {
+        RobustMethod::None => None,
+        RobustMethod::Huber => Some(robust::run(
+            &mut problem,
+            &mut solution,
+            &mut adjustments,
+            &mut warnings,
+        )?),
+    };
 
     let variance_converged = if opts.variance_components {
         Some(variance_components::estimate(
@@ -204,6 +216,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
             adjustments,
         },
         frame: None,
+        robust,
     };
     if let Some(frame) = &flight.frame {
         frame_report::report(frame, flight.angle_unit, &mut result)?;

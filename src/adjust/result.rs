@@ -364,6 +364,37 @@ pub struct AdjustmentResult {
     /// above is in its adjustment frame L.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frame: Option<FrameReport>,
+    /// The robust re-weighting, where the flight asked for it (`robust`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robust: Option<RobustReport>,
+}
+
+/// What Huber re-weighting did (`robust.rs`): every statistic of the result is that of the
+/// re-weighted adjustment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustReport {
+    /// `huber`.
+    pub method: String,
+    /// Huber's constant on the standardised residual.
+    pub k: f64,
+    /// Re-weighted adjustments after the first.
+    pub passes: u32,
+    pub converged: bool,
+    /// Image observations with a weight factor below 1.
+    pub downweighted: usize,
+    /// Those below half their weight, lowest first.
+    pub observations: Vec<RobustObservation>,
+}
+
+/// One strongly down-weighted image observation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustObservation {
+    pub exposure: String,
+    pub point: String,
+    /// The weight factor wᵢ (its weight is wᵢ/σᵢ²).
+    pub weight: f64,
+    /// v̄ᵢ = |v|∞/σᵢ at the solution.
+    pub standardised_residual: f64,
 }
 
 /// The frame a result is in (conventions.md, "Geodetic frames").

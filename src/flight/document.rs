@@ -135,6 +135,9 @@ pub struct AdjustmentDocument {
     /// Baarda data snooping with iterative removal.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub snooping: Option<bool>,
+    /// Robust re-weighting of the image observations: `none` or `huber`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robust: Option<super::options::RobustMethod>,
     /// Two-sided significance level of the parameter t-tests (default 0.05).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub significance_level: Option<f64>,

@@ -20,7 +20,7 @@ pub use model::{
     AngleUnit, Camera, Exposure, Flight, GroundPoint, ImageObservation, PointRole, PriorSigmas,
 };
 pub use options::{
-    AdjustmentOptions, AttitudeOffsetMode, BoresightMode, GroupMode, LeverArmMode,
+    AdjustmentOptions, AttitudeOffsetMode, BoresightMode, GroupMode, LeverArmMode, RobustMethod,
     SelfCalibrationChoice, SelfCalibrationSet,
 };
 pub use validate::{

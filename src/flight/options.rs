@@ -41,6 +41,17 @@ pub enum LeverArmMode {
     Estimate,
 }
 
+/// Robust re-weighting of the image observations (docs/flight-v1.md, `robust`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RobustMethod {
+    /// Plain least squares.
+    #[default]
+    None,
+    /// Huber's M-estimator by iterated re-weighting.
+    Huber,
+}
+
 /// The additional-parameter sets of conventions.md.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
@@ -93,6 +104,7 @@ pub struct AdjustmentOptions {
     pub boresight_value_rad: [f64; 3],
     pub lever_arm: LeverArmMode,
     pub snooping: bool,
+    pub robust: RobustMethod,
     pub significance_level: f64,
     pub eliminate_insignificant: bool,
     pub variance_components: bool,
@@ -111,6 +123,7 @@ impl Default for AdjustmentOptions {
             boresight_value_rad: [0.0; 3],
             lever_arm: LeverArmMode::None,
             snooping: false,
+            robust: RobustMethod::None,
             significance_level: 0.05,
             eliminate_insignificant: false,
             variance_components: false,

@@ -359,6 +359,7 @@ pub fn merge_adjustment(
         boresight_value: doc.boresight_value.or(fallback.boresight_value),
         lever_arm: doc.lever_arm.or(fallback.lever_arm),
         snooping: doc.snooping.or(fallback.snooping),
+        robust: doc.robust.or(fallback.robust),
         significance_level: doc.significance_level.or(fallback.significance_level),
         eliminate_insignificant: doc
             .eliminate_insignificant
@@ -490,6 +491,7 @@ fn resolve_options(
         boresight_value_rad,
         lever_arm: a.lever_arm.unwrap_or_default(),
         snooping: a.snooping.unwrap_or(base.snooping),
+        robust: a.robust.unwrap_or(base.robust),
         significance_level,
         eliminate_insignificant: a
             .eliminate_insignificant

@@ -363,6 +363,7 @@ pub(crate) mod tests {
                 adjustments: 1,
             },
             frame: None,
+            robust: None,
         }
     }
 
