@@ -95,6 +95,25 @@ async fn wait_until(inbox: &Inbox, what: &str, condition: impl Fn(&[Received]) -
     );
 }
 
+/// Waits until nothing has arrived for 2 s (at most 30 s); the number received.
+async fn settle(inbox: &Inbox) -> usize {
+    let mut last = inbox.lock().unwrap().len();
+    let mut quiet = 0;
+    for _ in 0..300 {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let n = inbox.lock().unwrap().len();
+        if n == last {
+            quiet += 1;
+            if quiet >= 20 {
+                break;
+            }
+        } else {
+            (last, quiet) = (n, 0);
+        }
+    }
+    last
+}
+
 fn events(inbox: &[Received], kind: &str) -> Vec<Value> {
     inbox
         .iter()
@@ -236,8 +255,9 @@ async fn deliveries_survive_a_receiver_that_is_down_and_are_signed() {
         last["data"]["recommended"]["boresight"]["kappa"]["value"].is_number(),
         "{last}"
     );
-    // The same import again changes nothing and raises nothing.
-    let before = inbox.lock().unwrap().len();
+    // The same import again changes nothing and raises nothing. Events of the first import
+    // may still be on their way (the analysis refreshes in the background): wait for quiet.
+    let before = settle(&inbox).await;
     let (status, _) = post(
         &server,
         &format!("/v1/installations/{INSTALLATION}/calibrations"),
@@ -245,8 +265,7 @@ async fn deliveries_survive_a_receiver_that_is_down_and_are_signed() {
     )
     .await;
     assert_eq!(status, 200);
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    assert_eq!(inbox.lock().unwrap().len(), before, "an alert raised twice");
+    assert_eq!(settle(&inbox).await, before, "an alert raised twice");
     // Every delivery verifies.
     for r in inbox.lock().unwrap().iter() {
         assert_eq!(r.signature, expected_signature(&r.body), "{r:?}");
