@@ -180,6 +180,65 @@ async fn a_photoscan_project_is_ingested_adjusted_and_kept_for_audit() {
     assert_eq!(response.bytes().await.unwrap().to_vec(), project);
     assert_eq!(server.get(&format!("{base}/sources/1"), None).await.0, 404);
 
+    // The result in the user's programs' forms, as `dgcal export` makes them.
+    let adjusted: dgcal::adjust::AdjustmentResult = serde_json::from_value(result.clone()).unwrap();
+    let export = |query: &str, accept: Option<&str>| {
+        let mut request = server
+            .client
+            .get(server.url(&format!("{base}/result{query}")));
+        if let Some(a) = accept {
+            request = request.header("accept", a);
+        }
+        async move {
+            let response = request.send().await.unwrap();
+            let status = response.status().as_u16();
+            let kind = response.headers()["content-type"]
+                .to_str()
+                .unwrap()
+                .to_string();
+            (status, kind, response.text().await.unwrap())
+        }
+    };
+    let expected = dgcal::formats::export::export("patb-ori", &adjusted, None, None, None).unwrap();
+    let (status, kind, text) = export("?format=patb-ori", None).await;
+    assert_eq!(
+        (status, kind.as_str()),
+        (200, "text/vnd.dgcal.patb-ori"),
+        "{text}"
+    );
+    assert_eq!(text, expected);
+    for e in &adjusted.exposures {
+        assert!(text.contains(&e.id), "{} missing: {text}", e.id);
+    }
+    let (status, _, by_accept) = export("", Some("text/vnd.dgcal.patb-ori")).await;
+    assert_eq!((status, by_accept), (200, expected));
+    let (status, kind, xml) = export("?format=metashape-calibration&pixel_size_um=6", None).await;
+    assert_eq!(status, 200, "{xml}");
+    assert!(
+        kind.contains("xml") && xml.contains("<calibration"),
+        "{xml}"
+    );
+    let (status, _, body) = export("?format=metashape-calibration", None).await;
+    let body: Value = serde_json::from_str(&body).unwrap();
+    assert_problem(status, &body, 422, Some("/query/pixel_size_um"));
+    // The held boresight (reported with σ 0) as POSPac takes it.
+    let (status, kind, text) = export("?format=pospac", None).await;
+    assert_eq!(
+        (status, kind.as_str()),
+        (200, "text/vnd.dgcal.pospac"),
+        "{text}"
+    );
+    assert_eq!(
+        text,
+        dgcal::formats::export::export("pospac", &adjusted, None, None, None).unwrap()
+    );
+    assert!(text.contains("boresight_deg"), "{text}");
+    let (status, _, body) = export("?format=shapefile", None).await;
+    let body: Value = serde_json::from_str(&body).unwrap();
+    assert_problem(status, &body, 422, Some("/query/format"));
+    let (status, kind, _) = export("?format=json", None).await;
+    assert_eq!((status, kind.as_str()), (200, "application/json"));
+
     // The same files again: the same job (idempotent like JSON ingest).
     let (status, again) = post(&server, INSTALLATION, &sxb_parts("sxb-psz")).await;
     assert_eq!(status, 200, "{again}");

@@ -12,6 +12,7 @@
 pub mod attitude;
 pub mod eo_table;
 pub mod error;
+pub mod export;
 pub mod geoid_grid;
 pub mod gnss_ins;
 pub mod ign;

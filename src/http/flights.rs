@@ -283,15 +283,45 @@ pub async fn rerun(
     }
 }
 
-/// The latest adjustment result of a flight (api-v1.md, "Adjustment result").
+/// `?format=` of a result: an export instead of the JSON document (docs/formats.md).
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+pub struct ResultQuery {
+    /// An export: metashape-calibration, patb-ori, eo-table, pospac, inertial-explorer.
+    pub format: Option<String>,
+    /// Pixel pitch (µm) for `metashape-calibration`.
+    pub pixel_size_um: Option<f64>,
+    /// A built-in EO table profile for `eo-table`.
+    pub profile: Option<String>,
+}
+
+/// The export an `Accept` header asks for by its media type (`formats::export::EXPORTS`).
+fn accepted_export(headers: &axum::http::HeaderMap) -> Option<&'static str> {
+    let accept = headers.get(header::ACCEPT)?.to_str().ok()?;
+    accept.split(',').find_map(|item| {
+        let media = item.split(';').next().unwrap_or("").trim();
+        crate::formats::export::EXPORTS
+            .iter()
+            .find(|(_, _, m)| m.eq_ignore_ascii_case(media))
+            .map(|(name, _, _)| *name)
+    })
+}
+
+/// The latest adjustment result of a flight (api-v1.md, "Adjustment result"); with
+/// `?format=NAME` (or an `Accept` of the export's media type) the result in that program's
+/// form, made from the stored result and flight document as `dgcal export` makes it.
 #[utoipa::path(get, path = "/v1/installations/{installation}/flights/{flight_id}/result", tag = "flights",
-    params(("installation" = String, Path), ("flight_id" = String, Path)),
-    responses((status = 200, description = "the result document", body = Object), (status = 404, description = "no result yet")))]
+    params(("installation" = String, Path), ("flight_id" = String, Path), ResultQuery),
+    responses((status = 200, description = "the result document, or the export asked for", body = Object),
+        (status = 404, description = "no result yet"), (status = 422, description = "an export that cannot be made, with the parameter")))]
 pub async fn get_result(
     State(state): State<AppState>,
     Path((installation, flight_id)): Path<(String, String)>,
+    query: Result<Query<ResultQuery>, QueryRejection>,
+    headers: axum::http::HeaderMap,
     _auth: Authorized<Read>,
 ) -> Result<Response, ApiError> {
+    let Query(query) = query.map_err(|e| ApiError::invalid("/query", e.body_text()))?;
     let (job, json) = state
         .store
         .latest_result(&installation, &flight_id)
@@ -302,12 +332,70 @@ pub async fn get_result(
             ))
         })?;
     let job = job.to_string();
+    let export = match query.format.as_deref() {
+        Some("json") => None,
+        Some(name) => Some(name.to_string()),
+        None => accepted_export(&headers).map(str::to_string),
+    };
+    let Some(format) = export else {
+        return Ok((
+            [
+                (header::CONTENT_TYPE, "application/json"),
+                (header::HeaderName::from_static("x-dgcal-job"), job.as_str()),
+            ],
+            json,
+        )
+            .into_response());
+    };
+    let Some((_, _, media)) = crate::formats::export::EXPORTS
+        .iter()
+        .find(|(name, _, _)| *name == format)
+    else {
+        return Err(ApiError::invalid(
+            "/query/format",
+            format!(
+                "unknown export {format:?}; exports: json, {}",
+                crate::formats::export::EXPORTS.map(|e| e.0).join(", ")
+            ),
+        ));
+    };
+    let document = state
+        .store
+        .flight_document(&installation, &flight_id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no flight {flight_id:?}")))?;
+    let text = spawn_blocking_in_span(move || -> Result<String, ApiError> {
+        let result: crate::adjust::AdjustmentResult = serde_json::from_str(&json)
+            .map_err(|e| ApiError::Internal(format!("stored result: {e}")))?;
+        let flight = parse_document(&document)?;
+        let profile = query
+            .profile
+            .as_deref()
+            .map(crate::formats::Profile::built_in)
+            .transpose()
+            .map_err(|e| ApiError::invalid("/query/profile", e.to_string()))?;
+        let pointer = match format.as_str() {
+            "metashape-calibration" => "/query/pixel_size_um",
+            "eo-table" => "/query/profile",
+            _ => "/query/format",
+        };
+        crate::formats::export::export(
+            &format,
+            &result,
+            Some(&flight),
+            query.pixel_size_um,
+            profile.as_ref(),
+        )
+        .map_err(|e| ApiError::invalid(pointer, e))
+    })
+    .await
+    .map_err(|e| ApiError::Internal(format!("export task: {e}")))??;
     Ok((
         [
-            (header::CONTENT_TYPE, "application/json"),
+            (header::CONTENT_TYPE, *media),
             (header::HeaderName::from_static("x-dgcal-job"), job.as_str()),
         ],
-        json,
+        text,
     )
         .into_response())
 }
