@@ -136,7 +136,7 @@ pub fn image_row(problem: &Problem, state: &State, frames: &[Frame], i: usize) -
     let obs = &flight.observations[i];
     let cam = &flight.camera;
     let (e, j) = (obs.exposure, obs.point);
-    let scale = problem.image_weights[i].sqrt()
+    let scale = problem.image_weight_roots[i]
         / (obs.sigma_mm * problem.variance_factors[GROUP_IMAGE].sqrt());
 
     let frame = &frames[e];
@@ -389,7 +389,7 @@ pub fn image_residual(
         pp[0] - c * uvw.x / uvw.z + dx,
         pp[1] - c * uvw.y / uvw.z + dy,
     );
-    (model - Vector2::new(obs.xy_mm[0], obs.xy_mm[1])) * problem.image_weights[i].sqrt()
+    (model - Vector2::new(obs.xy_mm[0], obs.xy_mm[1])) * problem.image_weight_roots[i]
         / (obs.sigma_mm * problem.variance_factors[GROUP_IMAGE].sqrt())
 }
 

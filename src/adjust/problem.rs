@@ -112,9 +112,9 @@ pub struct Problem<'a> {
     pub point_observations: Vec<Vec<usize>>,
     /// Variance factors (σ² scale) per group: image, GNSS, INS, control.
     pub variance_factors: PerGroup<f64>,
-    /// Robust weight factor of each image observation (1 without `robust`; see `robust.rs`):
-    /// its weight is wᵢ/σᵢ².
-    pub image_weights: Vec<f64>,
+    /// √wᵢ of each image observation's robust weight factor wᵢ (1 without `robust`; see
+    /// `robust.rs`): its weight is wᵢ/σᵢ². The root is what every linearisation multiplies by.
+    pub image_weight_roots: Vec<f64>,
     /// The self-calibration basis of every image observation (row-major, one run of
     /// `self_calibration.len()` per observation): it depends on the measured coordinates only,
     /// so it is evaluated once instead of in every linearisation. Empty where it would exceed
@@ -400,7 +400,7 @@ impl<'a> Problem<'a> {
             removed: vec![false; flight.observations.len()],
             point_observations,
             variance_factors: PerGroup([1.0; 4]),
-            image_weights: vec![1.0; flight.observations.len()],
+            image_weight_roots: vec![1.0; flight.observations.len()],
             self_calibration_basis,
         }
     }

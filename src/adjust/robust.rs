@@ -43,7 +43,7 @@ fn standardised(problem: &Problem, solution: &Solution) -> Vec<Option<f64>> {
     (0..problem.flight.observations.len())
         .map(|i| {
             (!problem.removed[i]).then(|| {
-                let v = image_residual(problem, state, i, &r_cam) / problem.image_weights[i].sqrt();
+                let v = image_residual(problem, state, i, &r_cam) / problem.image_weight_roots[i];
                 v.x.abs().max(v.y.abs())
             })
         })
@@ -63,49 +63,52 @@ pub fn run(
     warnings: &mut Vec<Warning>,
 ) -> Result<RobustReport, AdjustError> {
     let mut passes = 0;
-    let mut converged = false;
-    while passes < MAX_PASSES {
+    // The residuals of the last solution stay: the listing below needs them too.
+    let (v, converged) = loop {
         let v = standardised(problem, solution);
+        if passes == MAX_PASSES {
+            break (v, false);
+        }
         let mut change: f64 = 0.0;
         for (i, v) in v.iter().enumerate() {
             if let Some(v) = v {
                 let w = huber_weight(*v);
-                change = change.max((w - problem.image_weights[i]).abs());
-                problem.image_weights[i] = w;
+                let root = &mut problem.image_weight_roots[i];
+                change = change.max((w - *root * *root).abs());
+                *root = w.sqrt();
             }
         }
         if change <= TOLERANCE {
-            converged = true;
-            break;
+            break (v, true);
         }
         *solution = solver::solve(problem, solution.state.clone())?;
         *adjustments += 1;
         passes += 1;
-    }
+    };
     let flight = problem.flight;
-    let v = standardised(problem, solution);
+    let weight = |i: usize| problem.image_weight_roots[i].powi(2);
     let mut listed: Vec<RobustObservation> = v
         .iter()
         .enumerate()
         .filter_map(|(i, v)| {
-            let w = problem.image_weights[i];
-            (v.is_some() && w < LISTED_BELOW).then(|| {
+            let w = weight(i);
+            v.filter(|_| w < LISTED_BELOW).map(|v| {
                 let o = &flight.observations[i];
                 RobustObservation {
                     exposure: flight.exposures[o.exposure].id.clone(),
                     point: flight.points[o.point].id.clone(),
                     weight: w,
-                    standardised_residual: v.unwrap_or(0.0),
+                    standardised_residual: v,
                 }
             })
         })
         .collect();
     listed.sort_by(|a, b| a.weight.total_cmp(&b.weight));
     let downweighted = problem
-        .image_weights
+        .image_weight_roots
         .iter()
         .zip(&problem.removed)
-        .filter(|(w, removed)| !**removed && **w < 1.0)
+        .filter(|(root, removed)| !**removed && **root < 1.0)
         .count();
     if !listed.is_empty() {
         warnings.push(Warning::new(

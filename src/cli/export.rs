@@ -11,18 +11,6 @@ use crate::adjust::AdjustmentResult;
 use crate::flight::{FlightDocument, parse_document};
 use crate::formats::Profile;
 
-/// The export formats: (name, what it writes).
-pub const EXPORTS: [(&str, &str); 5] = {
-    let e = crate::formats::export::EXPORTS;
-    [
-        (e[0].0, e[0].1),
-        (e[1].0, e[1].1),
-        (e[2].0, e[2].1),
-        (e[3].0, e[3].1),
-        (e[4].0, e[4].1),
-    ]
-};
-
 #[derive(Debug, clap::Args)]
 pub struct ExportArgs {
     /// What to write (see the module doc).

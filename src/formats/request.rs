@@ -49,12 +49,14 @@ pub struct ConvertRequest {
 }
 
 impl Default for ConvertRequest {
+    /// [`ConvertOptions`]' placeholders, no choices made.
     fn default() -> Self {
+        let o = ConvertOptions::default();
         Self {
-            installation: "unknown-installation".into(),
-            flight_id: "flight".into(),
-            day: "1970-01-01".into(),
-            crs: None,
+            installation: o.installation,
+            flight_id: o.flight_id,
+            day: o.day,
+            crs: o.crs,
             geoid: None,
             profile: None,
             applied_boresight: None,
@@ -63,7 +65,7 @@ impl Default for ConvertRequest {
             lever_arm: None,
             patb_unit: None,
             chunk: None,
-            angle_unit: "deg".into(),
+            angle_unit: o.angle_unit.name().into(),
         }
     }
 }

@@ -55,9 +55,9 @@ fn part(name: &str, message: impl Into<String>) -> ApiError {
     ApiError::invalid(format!("/parts/{name}"), message)
 }
 
-fn multipart_error(e: MultipartError) -> ApiError {
+fn multipart_error(e: MultipartError, limit: usize) -> ApiError {
     if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
-        ApiError::PayloadTooLarge { limit: 0 }
+        ApiError::PayloadTooLarge { limit }
     } else {
         ApiError::Unparseable(format!(
             "the multipart body is malformed: {}",
@@ -81,26 +81,22 @@ pub async fn convert(
     installation: &str,
     body_limit: usize,
 ) -> Result<Converted, ApiError> {
-    let mut files: Vec<(String, InputFile)> = Vec::new();
+    // The flight's files and their roles, side by side (the readers take the files alone).
+    let mut roles: Vec<String> = Vec::new();
+    let mut files: Vec<InputFile> = Vec::new();
+    // The profile and geoid files: kept with the flight, not read as flight parts.
     let mut profile_file: Option<(String, String)> = None;
     let mut geoid_file: Option<(String, Vec<u8>)> = None;
     let mut fields: Vec<(String, String)> = Vec::new();
-    // The profile and geoid files: kept with the flight, not read as flight parts.
-    let mut aids: Vec<SourceFile> = Vec::new();
-    while let Some(field) = multipart.next_field().await.map_err(|e| {
-        let e = multipart_error(e);
-        match e {
-            ApiError::PayloadTooLarge { .. } => ApiError::PayloadTooLarge { limit: body_limit },
-            e => e,
-        }
-    })? {
+    let error = |e| multipart_error(e, body_limit);
+    while let Some(field) = multipart.next_field().await.map_err(error)? {
         let Some(name) = field.name().map(str::to_string) else {
             return Err(ApiError::invalid("/parts", "a part without a name"));
         };
         let file_name = field.file_name().map(str::to_string);
         if FILE_ROLES.contains(&name.as_str())
             || name == "geoid"
-            || name == "profile" && file_name.is_some()
+            || (name == "profile" && file_name.is_some())
         {
             let file_name = file_name.unwrap_or_else(|| name.clone());
             if file_name.contains(['/', '\\']) || file_name.chars().any(char::is_control) {
@@ -109,39 +105,27 @@ pub async fn convert(
                     format!("file name {file_name:?}: no paths or control characters"),
                 ));
             }
-            let bytes = field.bytes().await.map_err(multipart_error)?.to_vec();
+            let bytes = field.bytes().await.map_err(error)?.to_vec();
             match name.as_str() {
+                "profile" if profile_file.is_some() => return Err(part(&name, "given twice")),
+                "geoid" if geoid_file.is_some() => return Err(part(&name, "given twice")),
                 "profile" => {
-                    let text = String::from_utf8(bytes.clone())
+                    let text = String::from_utf8(bytes)
                         .map_err(|_| part(&name, "a profile is TOML text (UTF-8)"))?;
-                    aids.push(SourceFile {
-                        role: name,
-                        file_name: file_name.clone(),
-                        format: "profile".into(),
-                        bytes,
-                    });
                     profile_file = Some((file_name, text));
                 }
-                "geoid" => {
-                    aids.push(SourceFile {
-                        role: name,
-                        file_name: file_name.clone(),
-                        format: "geoid-grid".into(),
-                        bytes: bytes.clone(),
-                    });
-                    geoid_file = Some((file_name, bytes));
-                }
-                _ => files.push((
-                    name,
-                    InputFile {
+                "geoid" => geoid_file = Some((file_name, bytes)),
+                _ => {
+                    roles.push(name);
+                    files.push(InputFile {
                         name: file_name,
                         bytes,
                         format: None,
-                    },
-                )),
+                    });
+                }
             }
         } else if FIELDS.contains(&name.as_str()) {
-            let text = field.text().await.map_err(multipart_error)?;
+            let text = field.text().await.map_err(error)?;
             if fields.iter().any(|(n, _)| n == &name) {
                 return Err(part(&name, "given twice"));
             }
@@ -244,15 +228,14 @@ pub async fn convert(
         let (read, options) = request
             .options()
             .map_err(|e| ApiError::invalid("/parts", e.to_string()))?;
-        let inputs: Vec<InputFile> = files.iter().map(|(_, f)| f.clone()).collect();
         let (mut document, _notes) =
-            formats::convert(&format, &inputs, &read, &options).map_err(|e| {
+            formats::convert(&format, &files, &read, &options).map_err(|e| {
                 // A malformed file is named by its part.
                 let role = match &e {
                     FormatError::Parse { file, .. } => files
                         .iter()
-                        .find(|(_, f)| &f.name == file)
-                        .map(|(r, _)| r.as_str()),
+                        .position(|f| &f.name == file)
+                        .map(|k| roles[k].as_str()),
                     _ => None,
                 };
                 match role {
@@ -266,15 +249,36 @@ pub async fn convert(
         }
         let document = serde_json::to_vec_pretty(&document)
             .map_err(|e| ApiError::Internal(format!("the converted document: {e}")))?;
-        let sources = files
+        // The flight's files, then the profile and the geoid grid, moved out of the request.
+        let profile = match request.profile {
+            Some(ProfileSource::File { name, text }) => Some(SourceFile {
+                role: "profile".into(),
+                file_name: name,
+                format: "profile".into(),
+                bytes: text.into_bytes(),
+            }),
+            _ => None,
+        };
+        let geoid = match request.geoid {
+            Some(GeoidSource::Grid { name, bytes }) => Some(SourceFile {
+                role: "geoid".into(),
+                file_name: name,
+                format: "geoid-grid".into(),
+                bytes,
+            }),
+            _ => None,
+        };
+        let sources = roles
             .into_iter()
+            .zip(files)
             .map(|(role, f)| SourceFile {
                 role,
                 file_name: f.name,
                 format: format.clone(),
                 bytes: f.bytes,
             })
-            .chain(aids)
+            .chain(profile)
+            .chain(geoid)
             .collect();
         Ok(Converted { document, sources })
     })
