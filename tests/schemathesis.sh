@@ -3,8 +3,12 @@
 # fuzz every operation of /openapi.json, require no 5xx and responses matching the schema,
 # stop the server. Bounded in time: examples per operation and an overall timeout.
 #
-#   bash tests/schemathesis.sh            # needs `cargo build` done; installs schemathesis
+#   bash tests/schemathesis.sh            # builds the binary; installs schemathesis
 #   MAX_EXAMPLES=50 TIME_LIMIT=600 bash tests/schemathesis.sh
+#   SERVER_BIN=target/debug/dgcal bash tests/schemathesis.sh   # the binary `cargo test` built
+#
+# .ci/run passes SERVER_BIN: a separate `cargo build` would build the crate a second time
+# (dev-dependencies change the feature set of shared dependencies), doubling disk and time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -21,11 +25,17 @@ if ! command -v schemathesis >/dev/null && ! command -v st >/dev/null; then
 fi
 ST="$(command -v st || command -v schemathesis)"
 
-cargo build --locked --quiet --bin dgcal
+if [ -n "${SERVER_BIN:-}" ]; then
+    [ -x "$SERVER_BIN" ] || { echo "SERVER_BIN=$SERVER_BIN is not an executable" >&2; exit 1; }
+    bin="$SERVER_BIN"
+else
+    cargo build --locked --quiet --bin dgcal
+    bin="${CARGO_TARGET_DIR:-target}/debug/dgcal"
+fi
 work="$(mktemp -d)"
 trap 'kill "${server_pid:-0}" 2>/dev/null || true; wait "${server_pid:-0}" 2>/dev/null || true; rm -rf "$work"' EXIT
 
-DGCAL_START_WORKERS=false "${CARGO_TARGET_DIR:-target}/debug/dgcal" serve \
+DGCAL_START_WORKERS=false "$bin" serve \
     --listen "127.0.0.1:${PORT}" --database "sqlite://${work}/dgcal.sqlite3" \
     >"$work/server.log" 2>&1 &
 server_pid=$!
