@@ -11,7 +11,7 @@
 //! query of the installation's stability version).
 //!
 //! `cargo bench --bench stability_store`; `DGCAL_BENCH_DAYS=365` for a quicker run,
-//! `DGCAL_BENCH_DB=FILE` to keep the database.
+//! `DGCAL_BENCH_DB=FILE` to keep the database (a FILE that exists is measured without seeding).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -148,7 +148,7 @@ fn bench(c: &mut Criterion) {
     let dir = tempfile::tempdir().expect("temp dir");
     let mut settings = Settings::defaults();
     settings.listen = "127.0.0.1:0".parse().expect("address");
-    // DGCAL_BENCH_DB=FILE keeps the database for inspection (it must not exist yet).
+    // DGCAL_BENCH_DB=FILE keeps the database for inspection (and measures it again next time).
     let file = std::env::var_os("DGCAL_BENCH_DB")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| dir.path().join("bench.sqlite3"));
@@ -158,11 +158,17 @@ fn bench(c: &mut Criterion) {
         .enable_all()
         .build()
         .expect("runtime");
+    // An existing DGCAL_BENCH_DB is measured as it is (profiling without seeding again).
+    let reuse = file.exists();
     let store = rt.block_on(async {
         let store = Store::connect(&settings.database_url)
             .await
             .expect("database");
-        seed(&store, n).await;
+        if reuse {
+            eprintln!("measuring the existing {}", file.display());
+        } else {
+            seed(&store, n).await;
+        }
         store
     });
     let defaults = FlightDefaults::default();
@@ -174,6 +180,26 @@ fn bench(c: &mut Criterion) {
             rt.block_on(store.day_records(INSTALLATION))
                 .map(|d| d.len())
         })
+    });
+    // The parts of a cache miss: the whole read, the analysis of what was read, and the
+    // report's serialisation.
+    let inputs = rt
+        .block_on(load(&store, INSTALLATION, &defaults))
+        .expect("read")
+        .expect("installation");
+    group.bench_function("load", |b| {
+        b.iter(|| {
+            rt.block_on(load(&store, INSTALLATION, &defaults))
+                .map(|i| i.map(|i| i.records.len()))
+        })
+    });
+    let options = inputs.options(None, None, None);
+    group.bench_function("analyse", |b| {
+        b.iter(|| inputs.report(black_box(&options)).days.len())
+    });
+    let report = inputs.report(&options);
+    group.bench_function("serialise_report", |b| {
+        b.iter(|| serde_json::to_vec(black_box(&report)).map(|v| v.len()))
     });
     // What a cache miss costs (the first read after a change): read, analyse, serialise.
     let uncached = |series_of: Option<&'static str>| {

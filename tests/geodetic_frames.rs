@@ -7,7 +7,7 @@ use dgcal::flight::{
     AttitudeConvention, FlightDefaults, FlightDocument, FrameDocument, HeightKind,
     validate_document,
 };
-use dgcal::geodesy::frame::meridian_convergence;
+use dgcal::geodesy::frame::{meridian_convergence, meridian_convergence_at};
 use dgcal::geodesy::{Crs, Ellipsoid, Geodetic};
 use dgcal::simulate::{
     GeodeticOutput, GnssInsNoise, NoiseScale, PaperOptions, paper_days, write_in_frame,
@@ -106,6 +106,12 @@ fn meridian_convergence_matches_proj() {
             "{def}: γ {}° against PROJ's {c}°",
             gamma.to_degrees()
         );
+        // From grid coordinates already at hand: the same angle.
+        let xy = crs
+            .from_lon_lat(lon.to_radians(), lat.to_radians())
+            .unwrap();
+        let at = meridian_convergence_at(&crs, lat.to_radians(), xy).unwrap();
+        assert_eq!(at, gamma, "{def}");
     }
 }
 

@@ -226,7 +226,11 @@ pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
             if let Some(observed) = exp.position {
                 let observed = Vector3::from(observed) - problem.origin;
                 let vf = problem.variance_factors[GROUP_GNSS].sqrt();
-                let weight = whitening(exp.position_covariance.as_ref(), exp.sigma_position_m, vf);
+                let weight = whitening(
+                    problem.prior_whitening.position[e].as_ref(),
+                    exp.sigma_position_m,
+                    vf,
+                );
                 let mut model = state.centres[e];
                 let mut j_exposure = Matrix3x6::zeros();
                 j_exposure.fixed_view_mut::<3, 3>(0, 0).copy_from(&weight);
@@ -280,8 +284,11 @@ pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
             }
             if let Some(observed) = exp.attitude_rad {
                 let vf = problem.variance_factors[GROUP_INS].sqrt();
-                let weight =
-                    whitening(exp.attitude_covariance.as_ref(), exp.sigma_attitude_rad, vf);
+                let weight = whitening(
+                    problem.prior_whitening.attitude[e].as_ref(),
+                    exp.sigma_attitude_rad,
+                    vf,
+                );
                 let mut model = state.body[e];
                 let mut j_exposure = Matrix3x6::zeros();
                 j_exposure.fixed_view_mut::<3, 3>(0, 3).copy_from(&weight);
@@ -333,7 +340,7 @@ pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
             continue;
         };
         let vf = problem.variance_factors[GROUP_CONTROL].sqrt();
-        let weight = whitening(p.covariance_m2.as_ref(), sigma, vf);
+        let weight = whitening(problem.prior_whitening.point[j].as_ref(), sigma, vf);
         rows.push(PriorRow {
             group: GROUP_CONTROL,
             exposure: None,
@@ -348,18 +355,14 @@ pub fn prior_rows(problem: &Problem, state: &State) -> Vec<PriorRow> {
 }
 
 /// The whitening W of a 3-vector observation, Wᵀ W = (vf² · Σ)⁻¹ with `vf` the square root of
-/// the group's variance factor: diag(1/(σ·vf)) where the sigmas are independent, else W = L⁻¹ with Σ = L Lᵀ (a geodetic frame rotates the
-/// document's sigmas into L, which couples the axes).
-fn whitening(covariance: Option<&[[f64; 3]; 3]>, sigma: [f64; 3], vf: f64) -> Matrix3<f64> {
-    if let Some(c) = covariance {
-        let cov = Matrix3::from_fn(|r, k| c[r][k]);
-        if let Some(chol) = cov.cholesky() {
-            if let Some(inv) = chol.l().try_inverse() {
-                return inv / vf;
-            }
-        }
+/// the group's variance factor: diag(1/(σ·vf)) where the sigmas are independent, else L⁻¹/vf
+/// with Σ = L Lᵀ, `inverse_l` = L⁻¹ from [`Problem::prior_whitening`] (a geodetic frame rotates
+/// the document's sigmas into L, which couples the axes).
+fn whitening(inverse_l: Option<&Matrix3<f64>>, sigma: [f64; 3], vf: f64) -> Matrix3<f64> {
+    match inverse_l {
+        Some(w) => w / vf,
+        None => Matrix3::from_diagonal(&Vector3::from(sigma).map(|s| 1.0 / (s * vf))),
     }
-    Matrix3::from_diagonal(&Vector3::from(sigma).map(|s| 1.0 / (s * vf)))
 }
 
 /// The whitened residual of image observation `i` alone (no Jacobian): the cost's hot path.

@@ -27,16 +27,17 @@ pub fn report(
     let m = frame.imu_to_camera_matrix();
     frame
         .with_crs(|crs| {
+            let l = frame.local();
             for e in &mut result.exposures {
-                let local = Vector3::from(e.position);
-                e.position_crs = Some(frame.local_to_document(crs, local)?);
-                let at = frame.exposure_frame(crs, local)?;
+                let (position, at) =
+                    frame.document_and_situation(crs, &l, Vector3::from(e.position))?;
+                e.position_crs = Some(position);
                 let r = rotation(e.attitude.map(|a| a * to_rad));
                 let angles = local_to_body_angles(frame.attitude, &m, &at, &r);
                 e.attitude_frame = Some(angles.map(|a| unit.from_rad(a)));
             }
             for p in &mut result.object_points {
-                p.xyz_crs = Some(frame.local_to_document(crs, Vector3::from(p.xyz))?);
+                p.xyz_crs = Some(frame.local_to_document_in(crs, &l, Vector3::from(p.xyz))?);
             }
             Ok(())
         })

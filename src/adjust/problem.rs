@@ -3,7 +3,7 @@
 //! global calibration parameters — boresight, lever arm, position offsets and drifts, attitude
 //! drifts, zero-sum strip attitude offsets, self-calibration.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 use super::self_calibration::SelfCalibrationModel;
 use crate::flight::{AttitudeOffsetMode, BoresightMode, Flight, GroupMode, LeverArmMode};
@@ -120,6 +120,50 @@ pub struct Problem<'a> {
     /// so it is evaluated once instead of in every linearisation. Empty where it would exceed
     /// [`BASIS_CACHE_MAX`] entries (then computed on the fly).
     pub self_calibration_basis: Vec<(f64, f64)>,
+    /// L⁻¹ of each full a priori covariance Σ = L Lᵀ (exposure positions, attitudes, control
+    /// points; `None` where the sigmas are independent): a geodetic frame couples the axes, and
+    /// the Cholesky factor and its inverse would otherwise be redone in every linearisation.
+    pub prior_whitening: PriorWhitening,
+}
+
+/// See [`Problem::prior_whitening`].
+#[derive(Debug, Clone, Default)]
+pub struct PriorWhitening {
+    pub position: Vec<Option<Matrix3<f64>>>,
+    pub attitude: Vec<Option<Matrix3<f64>>>,
+    pub point: Vec<Option<Matrix3<f64>>>,
+}
+
+impl PriorWhitening {
+    fn of(flight: &Flight) -> Self {
+        Self {
+            position: flight
+                .exposures
+                .iter()
+                .map(|e| inverse_cholesky(e.position_covariance.as_ref()))
+                .collect(),
+            attitude: flight
+                .exposures
+                .iter()
+                .map(|e| inverse_cholesky(e.attitude_covariance.as_ref()))
+                .collect(),
+            point: flight
+                .points
+                .iter()
+                .map(|p| inverse_cholesky(p.covariance_m2.as_ref()))
+                .collect(),
+        }
+    }
+}
+
+/// L⁻¹ with Σ = L Lᵀ; `None` without a covariance or where Σ is not positive definite (then
+/// the sigmas alone weight the observation, as before).
+fn inverse_cholesky(covariance: Option<&[[f64; 3]; 3]>) -> Option<Matrix3<f64>> {
+    let c = covariance?;
+    Matrix3::from_fn(|r, k| c[r][k])
+        .cholesky()?
+        .l()
+        .try_inverse()
 }
 
 /// Largest cached self-calibration basis (entries of 16 bytes: 16 MB).
@@ -402,6 +446,7 @@ impl<'a> Problem<'a> {
             variance_factors: PerGroup([1.0; 4]),
             image_weight_roots: vec![1.0; flight.observations.len()],
             self_calibration_basis,
+            prior_whitening: PriorWhitening::of(flight),
         }
     }
 

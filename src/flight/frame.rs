@@ -11,7 +11,7 @@ use super::model::Flight;
 use crate::geodesy::attitude::{ExposureFrame, observation_in_local};
 use crate::geodesy::frame::{
     CrsKindName, GeodeticFrame, HeightKind, LocalFrame, document_to_geodetic, matrix_from_rows,
-    meridian_convergence, sigma_axes,
+    meridian_convergence, meridian_convergence_at, sigma_axes,
 };
 use crate::geodesy::{
     AttitudeConvention, Crs, CrsKind, DEFAULT_IMU_TO_CAMERA, GeodesyError, with_crs,
@@ -107,13 +107,16 @@ fn apply_with(
     // Geodetic positions of everything with coordinates, refused by pointer where PROJ or
     // the area of use says no.
     let ellipsoid = crs.ellipsoid();
-    let to_geodetic = |p: [f64; 3], pointer: String| {
-        document_to_geodetic(crs, heights, undulation, p).map_err(|e| outside(pointer, e))
+    // Pointers are written only for an error (not for every point of every flight).
+    let exposure_pointer = |i: usize| format!("/exposures/{i}/position");
+    let point_pointer = |j: usize| format!("/ground_points/{j}/xyz");
+    let to_geodetic = |p: [f64; 3], pointer: &dyn Fn() -> String| {
+        document_to_geodetic(crs, heights, undulation, p).map_err(|e| outside(pointer(), e))
     };
     let mut exposure_geodetic = Vec::with_capacity(doc.exposures.len());
     for (i, e) in doc.exposures.iter().enumerate() {
         let g = match e.position {
-            Some(p) => Some(to_geodetic(p, format!("/exposures/{i}/position"))?),
+            Some(p) => Some(to_geodetic(p, &|| exposure_pointer(i))?),
             None => None,
         };
         if g.is_none() && e.attitude.is_some() {
@@ -127,7 +130,7 @@ fn apply_with(
     }
     let mut point_geodetic = Vec::with_capacity(doc.ground_points.len());
     for (j, g) in doc.ground_points.iter().enumerate() {
-        point_geodetic.push(to_geodetic(g.xyz, format!("/ground_points/{j}/xyz"))?);
+        point_geodetic.push(to_geodetic(g.xyz, &|| point_pointer(j))?);
     }
 
     // O below the centroid of the exposure positions (of the ground points where no exposure
@@ -146,8 +149,20 @@ fn apply_with(
     } else {
         LocalFrame::below_centroid(ellipsoid, &ecef)
     };
-    let situation = |g: &crate::geodesy::Geodetic, pointer: String| {
-        let gamma = meridian_convergence(crs, g.lon, g.lat).map_err(|e| outside(pointer, e))?;
+    // γ (two inverse projections) only where something depends on it: grid-referenced
+    // attitudes, and sigmas that differ between grid E and N (a rotation about up leaves
+    // diag(σ², σ², σz²) as it is). Elsewhere the ExposureFrame carries γ = 0, unused. From the
+    // document's own grid coordinates where they are grid coordinates.
+    let situation = |g: &crate::geodesy::Geodetic,
+                     doc: [f64; 3],
+                     needs_gamma: bool,
+                     pointer: &dyn Fn() -> String| {
+        let gamma = match crs.kind() {
+            _ if !needs_gamma => Ok(0.0),
+            CrsKind::Projected => meridian_convergence_at(crs, g.lat, [doc[0], doc[1]]),
+            _ => meridian_convergence(crs, g.lon, g.lat),
+        }
+        .map_err(|e| outside(pointer(), e))?;
         Ok::<_, FlightError>(ExposureFrame {
             l_from_enu: local.l_from_enu(g.lon, g.lat),
             gamma,
@@ -155,10 +170,12 @@ fn apply_with(
     };
 
     for (i, e) in flight.exposures.iter_mut().enumerate() {
-        let Some(g) = exposure_geodetic[i] else {
+        let (Some(g), Some(doc)) = (exposure_geodetic[i], doc.exposures[i].position) else {
             continue;
         };
-        let at = situation(&g, format!("/exposures/{i}/position"))?;
+        let needs_gamma = e.sigma_position_m[0] != e.sigma_position_m[1]
+            || (e.attitude_rad.is_some() && attitude.uses_grid_convergence());
+        let at = situation(&g, doc, needs_gamma, &|| exposure_pointer(i))?;
         e.position = Some(local.to_local(ellipsoid.to_ecef(g)).into());
         let (cov, sigma) = rotate_covariance(&sigma_axes(&at), e.sigma_position_m);
         e.position_covariance = Some(cov);
@@ -174,7 +191,9 @@ fn apply_with(
         let p = &mut flight.points[j];
         p.xyz = Some(local.to_local(ellipsoid.to_ecef(*g)).into());
         if let Some(sigma) = p.sigma_m {
-            let at = situation(g, format!("/ground_points/{j}/xyz"))?;
+            let at = situation(g, doc.ground_points[j].xyz, sigma[0] != sigma[1], &|| {
+                point_pointer(j)
+            })?;
             let (cov, sigma) = rotate_covariance(&sigma_axes(&at), sigma);
             p.covariance_m2 = Some(cov);
             p.sigma_m = Some(sigma);

@@ -94,6 +94,14 @@ pub struct ExposureFrame {
     pub gamma: f64,
 }
 
+impl AttitudeConvention {
+    /// The angles are referred to grid north, so converting them needs the grid convergence γ
+    /// ([`body_to_local`]); roll/pitch/heading and local ω, φ, κ do not.
+    pub fn uses_grid_convergence(self) -> bool {
+        self == AttitudeConvention::OpkGrid
+    }
+}
+
 /// R_B^L of the observed angles (radians) in `convention`.
 pub fn body_to_local(
     convention: AttitudeConvention,
@@ -127,8 +135,9 @@ pub fn local_to_body_angles(
 }
 
 /// The observed angles as (ω, φ, κ) in L, with their covariance propagated to first order,
-/// `Σ_L = J Σ Jᵀ`, J = ∂(ω, φ, κ)_L / ∂(angles) by central differences (the map is smooth and
-/// its inputs carry milli-degree noise; a step of 1e-6 rad leaves a relative error of ~1e-12).
+/// `Σ_L = J Σ Jᵀ`, J = ∂(ω, φ, κ)_L / ∂(angles) analytically: R_B^L = P · C(a) · Q
+/// ([`body_to_local`]), ∂C/∂aₖ from R′(t) = [e]× R(t) of each elementary rotation, and the
+/// differentials of φ = asin R₀₂, ω = atan2(−R₁₂, R₂₂), κ = atan2(−R₀₁, R₀₀).
 pub fn observation_in_local(
     convention: AttitudeConvention,
     imu_to_camera: &Matrix3<f64>,
@@ -136,38 +145,114 @@ pub fn observation_in_local(
     angles: [f64; 3],
     sigma: [f64; 3],
 ) -> ([f64; 3], Matrix3<f64>) {
-    let local = opk_angles(&body_to_local(convention, imu_to_camera, at, angles));
-    let h = 1e-6;
-    let mut j = Matrix3::zeros();
-    for k in 0..3 {
-        let mut plus = angles;
-        let mut minus = angles;
-        plus[k] += h;
-        minus[k] -= h;
-        let p = opk_angles(&body_to_local(convention, imu_to_camera, at, plus));
-        let m = opk_angles(&body_to_local(convention, imu_to_camera, at, minus));
-        for r in 0..3 {
-            j[(r, k)] = wrap(p[r] - m[r]) / (2.0 * h);
-        }
-    }
+    let r = body_to_local(convention, imu_to_camera, at, angles);
+    let local = opk_angles(&r);
+    let j = local_angle_jacobian(convention, imu_to_camera, at, angles, &r);
     let s = Matrix3::from_diagonal(&nalgebra::Vector3::from(sigma).map(|v| v * v));
     (local, j * s * j.transpose())
 }
 
-fn wrap(d: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    let mut d = d % TAU;
-    if d > PI {
-        d -= TAU;
-    } else if d <= -PI {
-        d += TAU;
+/// [e]× of the unit axes x, y, z.
+fn axis_cross(k: usize) -> Matrix3<f64> {
+    match k {
+        0 => Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0),
+        1 => Matrix3::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0),
+        _ => Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     }
-    d
+}
+
+/// ∂(ω, φ, κ)_L / ∂(angles) at R_B^L = `r`.
+fn local_angle_jacobian(
+    convention: AttitudeConvention,
+    imu_to_camera: &Matrix3<f64>,
+    at: &ExposureFrame,
+    a: [f64; 3],
+    r: &Matrix3<f64>,
+) -> Matrix3<f64> {
+    // R_B^L = P · C · Q and ∂C/∂aₖ.
+    let (p, q, partials) = match convention {
+        AttitudeConvention::OpkGrid | AttitudeConvention::OpkLocal => {
+            let p = if convention == AttitudeConvention::OpkGrid {
+                at.l_from_enu * rz(at.gamma)
+            } else {
+                at.l_from_enu
+            };
+            let (x, y, z) = (rx(a[0]), ry(a[1]), rz(a[2]));
+            let partials = [
+                axis_cross(0) * x * y * z,
+                x * axis_cross(1) * y * z,
+                x * y * axis_cross(2) * z,
+            ];
+            (p, Matrix3::identity(), partials)
+        }
+        AttitudeConvention::Rph => {
+            // C = Rz(h) · Ry(p) · Rx(r), a = (r, p, h).
+            let (x, y, z) = (rx(a[0]), ry(a[1]), rz(a[2]));
+            let partials = [
+                z * y * axis_cross(0) * x,
+                z * axis_cross(1) * y * x,
+                axis_cross(2) * z * y * x,
+            ];
+            (at.l_from_enu * enu_from_ned(), *imu_to_camera, partials)
+        }
+    };
+    let mut j = Matrix3::zeros();
+    for (k, dc) in partials.iter().enumerate() {
+        let d = p * dc * q;
+        j[(0, k)] = (r[(1, 2)] * d[(2, 2)] - r[(2, 2)] * d[(1, 2)])
+            / (r[(1, 2)].powi(2) + r[(2, 2)].powi(2));
+        j[(1, k)] = d[(0, 2)] / (1.0 - r[(0, 2)].powi(2)).sqrt();
+        j[(2, k)] = (r[(0, 1)] * d[(0, 0)] - r[(0, 0)] * d[(0, 1)])
+            / (r[(0, 1)].powi(2) + r[(0, 0)].powi(2));
+    }
+    j
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The analytic Jacobian against central differences of the angle conversion itself, for
+    /// every convention, tilted attitudes and a grid convergence.
+    #[test]
+    fn local_angle_jacobian_matches_central_differences() {
+        fn wrap(d: f64) -> f64 {
+            use std::f64::consts::{PI, TAU};
+            let d = d.rem_euclid(TAU);
+            if d > PI { d - TAU } else { d }
+        }
+        let m = Matrix3::from(DEFAULT_IMU_TO_CAMERA).transpose();
+        let at = ExposureFrame {
+            l_from_enu: rx(0.01) * ry(-0.02) * rz(0.03),
+            gamma: 0.021,
+        };
+        for convention in [
+            AttitudeConvention::OpkGrid,
+            AttitudeConvention::OpkLocal,
+            AttitudeConvention::Rph,
+        ] {
+            for angles in [[0.02, -0.03, 1.2], [0.1, 0.2, -2.9], [-0.05, 0.01, 4.0]] {
+                let r = body_to_local(convention, &m, &at, angles);
+                let j = local_angle_jacobian(convention, &m, &at, angles, &r);
+                let h = 1e-6;
+                for k in 0..3 {
+                    let (mut plus, mut minus) = (angles, angles);
+                    plus[k] += h;
+                    minus[k] -= h;
+                    let p = opk_angles(&body_to_local(convention, &m, &at, plus));
+                    let q = opk_angles(&body_to_local(convention, &m, &at, minus));
+                    for row in 0..3 {
+                        let numeric = wrap(p[row] - q[row]) / (2.0 * h);
+                        assert!(
+                            (j[(row, k)] - numeric).abs() < 1e-8,
+                            "{convention:?} {angles:?}: ∂{row}/∂{k} {} against {numeric}",
+                            j[(row, k)]
+                        );
+                    }
+                }
+            }
+        }
+    }
 
     fn level() -> ExposureFrame {
         ExposureFrame {

@@ -211,8 +211,19 @@ pub fn meridian_convergence(crs: &Crs, lon: f64, lat: f64) -> Result<f64, Geodes
     if crs.kind() != CrsKind::Projected {
         return Ok(0.0);
     }
+    let xy = crs.from_lon_lat(lon, lat)?;
+    meridian_convergence_at(crs, lat, xy)
+}
+
+/// [`meridian_convergence`] at a point whose grid coordinates `xy` are already known (the
+/// document's own, or those just computed for the result): two inverse projections, not
+/// three. Zero for a geographic or geocentric CRS.
+pub fn meridian_convergence_at(crs: &Crs, lat: f64, xy: [f64; 2]) -> Result<f64, GeodesyError> {
+    if crs.kind() != CrsKind::Projected {
+        return Ok(0.0);
+    }
     let e = crs.ellipsoid();
-    let [x, y] = crs.from_lon_lat(lon, lat)?;
+    let [x, y] = xy;
     let d = 1.0;
     let (l1, p1) = crs.to_lon_lat([x + d, y])?;
     let (l0, p0) = crs.to_lon_lat([x - d, y])?;
@@ -244,18 +255,40 @@ impl GeodeticFrame {
         with_crs(&self.crs, f)?
     }
 
-    /// The local-level situation of a point given in L: C_L←ENU there and γ there.
-    pub fn exposure_frame(
+    /// A point given in L, with `local` = [`Self::local`]: its document coordinates and its
+    /// local-level situation (C_L←ENU and γ there), from one conversion to geodetic and one
+    /// forward projection, and two inverse ones for γ where the frame's attitude convention
+    /// needs it (γ = 0, unused, otherwise).
+    pub fn document_and_situation(
         &self,
         crs: &Crs,
-        local: Vector3<f64>,
-    ) -> Result<ExposureFrame, GeodesyError> {
-        let l = self.local();
-        let g = self.ellipsoid.to_geodetic(l.to_ecef(local));
-        Ok(ExposureFrame {
-            l_from_enu: l.l_from_enu(g.lon, g.lat),
-            gamma: meridian_convergence(crs, g.lon, g.lat)?,
-        })
+        local: &LocalFrame,
+        p: Vector3<f64>,
+    ) -> Result<([f64; 3], ExposureFrame), GeodesyError> {
+        let g = self.ellipsoid.to_geodetic(local.to_ecef(p));
+        let doc = geodetic_to_document(crs, self.heights, self.geoid_undulation_m, g)?;
+        let gamma = match crs.kind() {
+            CrsKind::Projected if self.attitude.uses_grid_convergence() => {
+                meridian_convergence_at(crs, g.lat, [doc[0], doc[1]])?
+            }
+            _ => 0.0,
+        };
+        let at = ExposureFrame {
+            l_from_enu: local.l_from_enu(g.lon, g.lat),
+            gamma,
+        };
+        Ok((doc, at))
+    }
+
+    /// A point of L in the document's CRS (and height kind), with `local` = [`Self::local`].
+    pub fn local_to_document_in(
+        &self,
+        crs: &Crs,
+        local: &LocalFrame,
+        p: Vector3<f64>,
+    ) -> Result<[f64; 3], GeodesyError> {
+        let g = self.ellipsoid.to_geodetic(local.to_ecef(p));
+        geodetic_to_document(crs, self.heights, self.geoid_undulation_m, g)
     }
 
     /// A point of L in the document's CRS (and height kind).
@@ -264,8 +297,7 @@ impl GeodeticFrame {
         crs: &Crs,
         local: Vector3<f64>,
     ) -> Result<[f64; 3], GeodesyError> {
-        let g = self.ellipsoid.to_geodetic(self.local().to_ecef(local));
-        geodetic_to_document(crs, self.heights, self.geoid_undulation_m, g)
+        self.local_to_document_in(crs, &self.local(), local)
     }
 
     /// A document point in L.
@@ -285,8 +317,9 @@ impl GeodeticFrame {
     ) -> Result<[f64; 3], GeodesyError> {
         self.with_crs(|crs| {
             if crs.kind() == CrsKind::Projected {
-                let e = self.local_to_document(crs, estimated)?;
-                let k = self.local_to_document(crs, known)?;
+                let l = self.local();
+                let e = self.local_to_document_in(crs, &l, estimated)?;
+                let k = self.local_to_document_in(crs, &l, known)?;
                 Ok([e[0] - k[0], e[1] - k[1], e[2] - k[2]])
             } else {
                 let l = self.local();
