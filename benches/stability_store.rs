@@ -198,6 +198,13 @@ fn bench(c: &mut Criterion) {
         b.iter(|| inputs.report(black_box(&options)).days.len())
     });
     let report = inputs.report(&options);
+    eprintln!(
+        "the report: {} days, {} flags on {} of them, {} excluded",
+        report.days.len(),
+        report.days.iter().map(|d| d.flags.len()).sum::<usize>(),
+        report.days.iter().filter(|d| !d.flags.is_empty()).count(),
+        report.days.iter().filter(|d| d.excluded).count(),
+    );
     group.bench_function("serialise_report", |b| {
         b.iter(|| serde_json::to_vec(black_box(&report)).map(|v| v.len()))
     });
