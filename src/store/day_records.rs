@@ -5,7 +5,6 @@
 
 use sqlx::Row;
 
-use super::withdrawals::WITHDRAWN;
 use super::{BEGIN_WRITE, Backend, Store, StoreError};
 use crate::adjust::AdjustmentResult;
 use crate::stability::{DayRecord, StabilityOptions};
@@ -74,15 +73,13 @@ impl Store {
         installation: &str,
     ) -> Result<Vec<StoredDayRecord>, StoreError> {
         let Backend::Sqlite(pool) = &self.backend;
-        // Withdrawn flights are out of every statistic (migration 0005).
-        let rows: Vec<(i64, Vec<u8>)> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-            "select k.result, k.record
-             from flights f
-             join day_records k on k.result = (select max(id) from results where flight = f.id)
-             where f.installation = ? and k.record is not null and k.format = ?
-               and {WITHDRAWN} = 0
-             order by f.id"
-        )))
+        // The latest result's record of every flight, kept current by triggers (migration
+        // 0007); withdrawn flights are out of every statistic (migration 0005).
+        let rows: Vec<(i64, Vec<u8>)> = sqlx::query_as(
+            "select result, record from current_day_records
+             where installation = ? and withdrawn = 0 and record is not null and format = ?
+             order by flight",
+        )
         .bind(installation)
         .bind(DAY_RECORD_FORMAT)
         .fetch_all(pool)
@@ -236,6 +233,117 @@ mod tests {
         let bytes = encode(&record).unwrap();
         assert_eq!(decode(&bytes).unwrap(), record);
         assert!(bytes.len() < 600, "{} bytes", bytes.len());
+    }
+
+    /// Migration 0007's table on a real SQLite file, against what the read used to search
+    /// for: the latest result's record of each flight, in flight order; an older result's
+    /// record written later (the backfill) does not displace it; a record rewritten in place
+    /// (the forecast refresher) is read back; a withdrawn flight is left out until restored;
+    /// a record of another format (deleted at start-up) is gone.
+    #[tokio::test]
+    async fn the_current_records_follow_results_rewrites_and_withdrawals() {
+        let dir = tempfile::tempdir().unwrap();
+        let url = format!("sqlite://{}", dir.path().join("t.sqlite3").display());
+        let store = Store::connect(&url).await.unwrap();
+        let Backend::Sqlite(pool) = &store.backend;
+        let exec = |sql: String| async move {
+            sqlx::query(sqlx::AssertSqlSafe(sql))
+                .execute(pool)
+                .await
+                .unwrap()
+        };
+        let base: DayRecord = serde_json::from_value(full_record()).unwrap();
+        let record = |tag: &str| DayRecord {
+            flight_id: Some(tag.to_string()),
+            ..base.clone()
+        };
+        exec("insert into installations (name) values ('a')".into()).await;
+        for f in 1..=3 {
+            exec(format!(
+                "insert into flights (id, installation, flight_id, day, angle_unit, document, sha256)
+                 values ({f}, 'a', 'f{f}', '2001-02-18', 'gon', x'00', '')"
+            ))
+            .await;
+        }
+        let result = |id: i64, flight: i64| {
+            exec(format!(
+                "insert into jobs (id, flight, max_attempts) values ({id}, {flight}, 1);
+                 insert into results (id, job, flight, angle_unit, converged, iterations, sigma0,
+                     redundancy, flagged_observations, result)
+                 values ({id}, {id}, {flight}, 'gon', 1, 1, 1.0, 1, 0, '{{}}')"
+            ))
+        };
+        let write = |id: i64, r: DayRecord| async move {
+            let mut tx = pool.begin().await.unwrap();
+            insert_day_record(&mut tx, id, Some(&encode(&r).unwrap()))
+                .await
+                .unwrap();
+            tx.commit().await.unwrap();
+        };
+        let read = || async {
+            store
+                .day_record_rows("a")
+                .await
+                .unwrap()
+                .into_iter()
+                .map(|r| (r.result, r.record.flight_id.unwrap()))
+                .collect::<Vec<_>>()
+        };
+        for (id, flight) in [(10, 1), (20, 2), (21, 2), (30, 3)] {
+            result(id, flight).await;
+        }
+        write(10, record("f1")).await;
+        write(21, record("f2 latest")).await;
+        write(30, record("f3")).await;
+        // The backfill writing the older result's record afterwards.
+        write(20, record("f2 older")).await;
+        let expected = |names: &[(i64, &str)]| {
+            names
+                .iter()
+                .map(|(i, n)| (*i, n.to_string()))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            read().await,
+            expected(&[(10, "f1"), (21, "f2 latest"), (30, "f3")])
+        );
+
+        let mut rewritten = StoredDayRecord {
+            result: 30,
+            record: record("f3 forecast"),
+        };
+        store
+            .update_day_records(std::slice::from_ref(&rewritten))
+            .await
+            .unwrap();
+        exec(
+            "insert into flight_withdrawals (flight, withdrawn, reason, actor)
+             values (1, 1, 'wrong day', 't')"
+                .into(),
+        )
+        .await;
+        assert_eq!(
+            read().await,
+            expected(&[(21, "f2 latest"), (30, "f3 forecast")])
+        );
+        exec(
+            "insert into flight_withdrawals (flight, withdrawn, reason, actor)
+             values (1, 0, 'restored', 't')"
+                .into(),
+        )
+        .await;
+        rewritten.record = record("f3 again");
+        store.update_day_records(&[rewritten]).await.unwrap();
+        assert_eq!(
+            read().await,
+            expected(&[(10, "f1"), (21, "f2 latest"), (30, "f3 again")])
+        );
+        exec("update day_records set format = 0 where result = 21".into()).await;
+        // Result 21's stored JSON does not decode here, so it is rebuilt as a null record:
+        // flight 2 then has no record, and the older result's does not stand in for it.
+        assert_eq!(store.backfill_day_records().await.unwrap(), 1);
+        assert_eq!(read().await, expected(&[(10, "f1"), (30, "f3 again")]));
+        assert!(store.day_record_rows("elsewhere").await.unwrap().is_empty());
     }
 
     #[test]
