@@ -10,16 +10,14 @@ use std::sync::OnceLock;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use dgcal::adjust::adjust;
-use dgcal::flight::{AttitudeConvention, Flight, validate_document};
-use dgcal::simulate::{
-    BlockOptions, GeodeticOutput, PaperOptions, block, paper_days, write_in_frame,
-};
+use dgcal::flight::{Flight, validate_document};
+use dgcal::simulate::{BlockOptions, block};
+
+mod common;
+use common::{paper_document, paper_document_in_utm};
 
 fn paper_flight() -> Flight {
-    let sim = paper_days(&PaperOptions::default(), 1, 42).pop().unwrap();
-    let mut doc = sim.document;
-    doc.adjustment.get_or_insert_with(Default::default).snooping = Some(true);
-    validate_document(&doc, &Default::default()).unwrap()
+    validate_document(&paper_document(), &Default::default()).unwrap()
 }
 
 fn paper_block(c: &mut Criterion) {
@@ -34,23 +32,8 @@ fn paper_block(c: &mut Criterion) {
 /// ETRS89 / UTM 32N with roll, pitch, heading (the frame's whole cost: PROJ conversions into
 /// L at validation, back into the CRS for the result).
 fn paper_block_frames(c: &mut Criterion) {
-    let sim = paper_days(&PaperOptions::default(), 1, 42).pop().unwrap();
-    let mut local = sim.document;
-    local
-        .adjustment
-        .get_or_insert_with(Default::default)
-        .snooping = Some(true);
-    let utm = write_in_frame(
-        &local,
-        &GeodeticOutput {
-            crs: "EPSG:25832".into(),
-            site_lat_deg: 50.0,
-            site_lon_deg: 12.0,
-            attitude: AttitudeConvention::Rph,
-            geoid_undulation_m: None,
-        },
-    )
-    .unwrap();
+    let local = paper_document();
+    let utm = paper_document_in_utm(&local);
     for (name, doc) in [
         ("paper_block_document_local", local),
         ("paper_block_document_utm_rph", utm),

@@ -12,8 +12,10 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use dgcal::adjust::adjust;
-use dgcal::flight::{AttitudeConvention, FlightDocument, validate_document};
-use dgcal::simulate::{GeodeticOutput, PaperOptions, paper_days, write_in_frame};
+use dgcal::flight::{FlightDocument, validate_document};
+
+mod common;
+use common::{paper_document, paper_document_in_utm};
 
 #[inline(never)]
 fn run_local(doc: &FlightDocument) -> usize {
@@ -42,25 +44,8 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(60);
     let runs = 20;
-    let sim = paper_days(&PaperOptions::default(), 1, 42)
-        .pop()
-        .expect("a day");
-    let mut local = sim.document;
-    local
-        .adjustment
-        .get_or_insert_with(Default::default)
-        .snooping = Some(true);
-    let utm = write_in_frame(
-        &local,
-        &GeodeticOutput {
-            crs: "EPSG:25832".into(),
-            site_lat_deg: 50.0,
-            site_lon_deg: 12.0,
-            attitude: AttitudeConvention::Rph,
-            geoid_undulation_m: None,
-        },
-    )
-    .expect("written in UTM");
+    let local = paper_document();
+    let utm = paper_document_in_utm(&local);
     // Warm-up: PROJ's CRS built and cached, caches and allocator settled.
     time(runs, || run_local(&local));
     time(runs, || run_utm(&utm));

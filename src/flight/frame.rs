@@ -11,7 +11,7 @@ use super::model::Flight;
 use crate::geodesy::attitude::{ExposureFrame, observation_in_local};
 use crate::geodesy::frame::{
     CrsKindName, GeodeticFrame, HeightKind, LocalFrame, document_to_geodetic, matrix_from_rows,
-    meridian_convergence, meridian_convergence_at, sigma_axes,
+    meridian_convergence_at, sigma_axes,
 };
 use crate::geodesy::{
     AttitudeConvention, Crs, CrsKind, DEFAULT_IMU_TO_CAMERA, GeodesyError, with_crs,
@@ -157,12 +157,13 @@ fn apply_with(
                      doc: [f64; 3],
                      needs_gamma: bool,
                      pointer: &dyn Fn() -> String| {
-        let gamma = match crs.kind() {
-            _ if !needs_gamma => Ok(0.0),
-            CrsKind::Projected => meridian_convergence_at(crs, g.lat, [doc[0], doc[1]]),
-            _ => meridian_convergence(crs, g.lon, g.lat),
-        }
-        .map_err(|e| outside(pointer(), e))?;
+        // γ is zero off a projection.
+        let gamma = if needs_gamma {
+            meridian_convergence_at(crs, g.lat, [doc[0], doc[1]])
+                .map_err(|e| outside(pointer(), e))?
+        } else {
+            0.0
+        };
         Ok::<_, FlightError>(ExposureFrame {
             l_from_enu: local.l_from_enu(g.lon, g.lat),
             gamma,

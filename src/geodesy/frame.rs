@@ -316,13 +316,12 @@ impl GeodeticFrame {
         known: Vector3<f64>,
     ) -> Result<[f64; 3], GeodesyError> {
         self.with_crs(|crs| {
+            let l = self.local();
             if crs.kind() == CrsKind::Projected {
-                let l = self.local();
                 let e = self.local_to_document_in(crs, &l, estimated)?;
                 let k = self.local_to_document_in(crs, &l, known)?;
                 Ok([e[0] - k[0], e[1] - k[1], e[2] - k[2]])
             } else {
-                let l = self.local();
                 let g = self.ellipsoid.to_geodetic(l.to_ecef(known));
                 let d = l.l_from_enu(g.lon, g.lat).transpose() * (estimated - known);
                 Ok([d.x, d.y, d.z])
