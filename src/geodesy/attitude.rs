@@ -7,7 +7,7 @@
 //!
 //! with `R(ω, φ, κ) = Rx(ω) · Ry(φ) · Rz(κ)` and `C_ENU←NED = [[0,1,0],[1,0,0],[0,0,−1]]`.
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// How the observed angles describe the body frame.
@@ -148,17 +148,13 @@ pub fn observation_in_local(
     let r = body_to_local(convention, imu_to_camera, at, angles);
     let local = opk_angles(&r);
     let j = local_angle_jacobian(convention, imu_to_camera, at, angles, &r);
-    let s = Matrix3::from_diagonal(&nalgebra::Vector3::from(sigma).map(|v| v * v));
+    let s = Matrix3::from_diagonal(&Vector3::from(sigma).map(|v| v * v));
     (local, j * s * j.transpose())
 }
 
-/// [e]× of the unit axes x, y, z.
-fn axis_cross(k: usize) -> Matrix3<f64> {
-    match k {
-        0 => Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0),
-        1 => Matrix3::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0),
-        _ => Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-    }
+/// [u]×, the cross-product matrix of u.
+fn cross(u: Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -u.z, u.y, u.z, 0.0, -u.x, -u.y, u.x, 0.0)
 }
 
 /// ∂(ω, φ, κ)_L / ∂(angles) at R_B^L = `r`.
@@ -169,36 +165,36 @@ fn local_angle_jacobian(
     a: [f64; 3],
     r: &Matrix3<f64>,
 ) -> Matrix3<f64> {
-    // R_B^L = P · C · Q and ∂C/∂aₖ.
-    let (p, q, partials) = match convention {
+    // R = P · C · Q. Each ∂R/∂aₖ is [u]× R or R [v]×, because an elementary rotation
+    // commutes with the cross matrix of its own axis and P [e]× Pᵀ = [P e]×:
+    //   ω φ κ, C = Rx Ry Rz, Q = I: ∂ω → [P x]× R, ∂φ → [P Rx y]× R, ∂κ → R [z]×;
+    //   r p h, C = Rz Ry Rx:        ∂r → R [Qᵀ x]×, ∂p → [P Rz y]× R, ∂h → [P z]× R.
+    let partials = match convention {
         AttitudeConvention::OpkGrid | AttitudeConvention::OpkLocal => {
             let p = if convention == AttitudeConvention::OpkGrid {
                 at.l_from_enu * rz(at.gamma)
             } else {
                 at.l_from_enu
             };
-            let (x, y, z) = (rx(a[0]), ry(a[1]), rz(a[2]));
-            let partials = [
-                axis_cross(0) * x * y * z,
-                x * axis_cross(1) * y * z,
-                x * y * axis_cross(2) * z,
-            ];
-            (p, Matrix3::identity(), partials)
+            let (s, c) = a[0].sin_cos();
+            [
+                cross(p.column(0).into()) * r,
+                cross(p * Vector3::new(0.0, c, s)) * r,
+                r * cross(Vector3::z()),
+            ]
         }
         AttitudeConvention::Rph => {
-            // C = Rz(h) · Ry(p) · Rx(r), a = (r, p, h).
-            let (x, y, z) = (rx(a[0]), ry(a[1]), rz(a[2]));
-            let partials = [
-                z * y * axis_cross(0) * x,
-                z * axis_cross(1) * y * x,
-                axis_cross(2) * z * y * x,
-            ];
-            (at.l_from_enu * enu_from_ned(), *imu_to_camera, partials)
+            let p = at.l_from_enu * enu_from_ned();
+            let (s, c) = a[2].sin_cos();
+            [
+                r * cross(imu_to_camera.row(0).transpose()),
+                cross(p * Vector3::new(-s, c, 0.0)) * r,
+                cross(p.column(2).into()) * r,
+            ]
         }
     };
     let mut j = Matrix3::zeros();
-    for (k, dc) in partials.iter().enumerate() {
-        let d = p * dc * q;
+    for (k, d) in partials.iter().enumerate() {
         j[(0, k)] = (r[(1, 2)] * d[(2, 2)] - r[(2, 2)] * d[(1, 2)])
             / (r[(1, 2)].powi(2) + r[(2, 2)].powi(2));
         j[(1, k)] = d[(0, 2)] / (1.0 - r[(0, 2)].powi(2)).sqrt();
@@ -283,11 +279,11 @@ mod tests {
         // Roll +r about the forward axis (north) turns body y (right wing = east) downwards:
         // in ENU the east axis gains a negative up component.
         let c = enu_from_ned() * rph_rotation([0.1, 0.0, 0.0]);
-        let right_wing = c * nalgebra::Vector3::new(0.0, 1.0, 0.0);
+        let right_wing = c * Vector3::new(0.0, 1.0, 0.0);
         assert!(right_wing.x > 0.99 && right_wing.z < -0.09);
         // Positive pitch raises the nose: forward (north) gains a positive up component.
         let c = enu_from_ned() * rph_rotation([0.0, 0.1, 0.0]);
-        let nose = c * nalgebra::Vector3::new(1.0, 0.0, 0.0);
+        let nose = c * Vector3::new(1.0, 0.0, 0.0);
         assert!(nose.y > 0.99 && nose.z > 0.09);
     }
 
