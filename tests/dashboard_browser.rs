@@ -356,3 +356,256 @@ async fn the_flight_report_renders_its_tables_in_headless_chromium() {
     }
     server.stop().await;
 }
+
+/// `text` as Chromium's DOM dump writes it in an element (`&`, `<`, `>` escaped).
+fn html_text(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// Imports `days` (paper-like values) into `installation` under `source`.
+async fn import_days(server: &TestServer, installation: &str, source: &str, days: Vec<Value>) {
+    let body = json!({"angle_unit": "gon", "source": source, "days": days});
+    let (status, answer) = server
+        .post_raw(
+            &format!("/v1/installations/{installation}/calibrations"),
+            serde_json::to_vec(&body).unwrap(),
+            None,
+        )
+        .await;
+    assert_eq!(status, 200, "{answer}");
+}
+
+/// Issue 12's dashboard items, each read from the page as a user sees it without a click: the
+/// main page lists every installation with its status (as `/v1/overview` has it), the compare
+/// view holds both series, the days table shows flag reasons and imported badges and pages
+/// through every day, every plot names its unit, the band legend says what the band is, a
+/// zoom separates days, and arc seconds and mgon convert the report's values.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_shows_status_paging_reasons_units_zoom_and_comparison() {
+    if !browser_available() {
+        return;
+    }
+    let server = TestServer::start(|_| {}).await;
+    // fleet-a: 63 days up to yesterday, the paper's eight days over and over (its Feb 18/19
+    // κ STDs flag two days in eight), the boresight a little off each day.
+    let today = chrono::Utc::now().date_naive();
+    let first = today - chrono::Days::new(63);
+    let recent: Vec<Value> = (0..63u64)
+        .map(|i| {
+            let (_, pos, att, bore, dg) = PAPER[i as usize % 8];
+            let wiggle = ((i * 37 % 11) as f64 - 5.0) * 2e-4;
+            json!({"day": (first + chrono::Days::new(i)).to_string(),
+                   "boresight": [bore[0] + wiggle, bore[1] - wiggle, bore[2] + 0.5 * wiggle],
+                   "eo_std_position_m": pos, "eo_std_attitude": att, "dg_forecast_rms_m": dg})
+        })
+        .collect();
+    import_days(&server, "fleet-a", "archive-2024", recent).await;
+    let paper: Vec<Value> = PAPER
+        .iter()
+        .map(|(day, pos, att, bore, dg)| {
+            json!({"day": day, "boresight": bore, "eo_std_position_m": pos,
+                   "eo_std_attitude": att, "dg_forecast_rms_m": dg})
+        })
+        .collect();
+    import_days(&server, "fleet-b", "cramer-stallmann-2001", paper).await;
+    let report = server.settled_stability("fleet-a").await;
+    server.settled_stability("fleet-b").await;
+    let days = report["days"].as_array().unwrap();
+    assert_eq!(days.len(), 63);
+
+    // The main page: both installations with their status, as /v1/overview reports it.
+    let (status, overview) = server.get("/v1/overview", None).await;
+    assert_eq!(status, 200, "{overview}");
+    let a = overview
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["installation"] == "fleet-a")
+        .unwrap();
+    let month_ago = (today - chrono::Days::new(30)).to_string();
+    let recent_days: Vec<&Value> = days
+        .iter()
+        .filter(|d| d["day"].as_str().unwrap() > month_ago.as_str())
+        .collect();
+    let accepted = recent_days
+        .iter()
+        .filter(|d| d["excluded"] == false)
+        .count();
+    let flagged = recent_days
+        .iter()
+        .filter(|d| !d["flags"].as_array().unwrap().is_empty())
+        .count();
+    assert_eq!(recent_days.len(), 29, "days after {month_ago}");
+    assert_eq!(a["accepted_30d"], accepted, "{a}");
+    assert_eq!(a["flagged_30d"], flagged, "{a}");
+    assert!(flagged > 0 && accepted > 0, "{a}");
+    let yesterday = (today - chrono::Days::new(1)).to_string();
+    assert_eq!(a["last_day"], yesterday.as_str());
+    let age = a["recommendation_age_days"].as_i64().unwrap();
+    assert!((1..=3).contains(&age), "{a}");
+    let dom = render(&server, "/", "dashboard-installations.png").await;
+    assert_eq!(
+        attribute(&dom, "<body", "data-ready").as_deref(),
+        Some("true")
+    );
+    assert_eq!(
+        attribute(&dom, "id=\"installations\"", "data-count").as_deref(),
+        Some("2")
+    );
+    let status_line = format!(
+        "last day {yesterday} · 30 days: {accepted} accepted, {flagged} flagged · \
+         recommendation {age} days old"
+    );
+    assert!(
+        dom.contains(&status_line),
+        "main page lacks {status_line:?}"
+    );
+    assert!(dom.contains(">fleet-b<"), "main page lacks fleet-b");
+
+    // The comparison of the two installations' boresight series.
+    let dom = render(
+        &server,
+        "/#/compare/fleet-a/fleet-b",
+        "dashboard-compare.png",
+    )
+    .await;
+    assert_eq!(
+        attribute(&dom, "<body", "data-ready").as_deref(),
+        Some("true")
+    );
+    for angle in ["omega", "phi", "kappa"] {
+        assert_eq!(
+            attribute(&dom, &format!("id=\"compare-{angle}\""), "data-points").as_deref(),
+            Some("71"),
+            "compare {angle}: 63 + 8 days"
+        );
+    }
+    assert!(dom.contains("■ fleet-a") && dom.contains("■ fleet-b"));
+
+    // One installation: the newest 50 days, their reasons and badges, units, band legend.
+    let dom = render(&server, "/?installation=fleet-a", "dashboard-fleet-a.png").await;
+    assert_eq!(
+        attribute(&dom, "<body", "data-ready").as_deref(),
+        Some("true")
+    );
+    assert_eq!(
+        text_of(&dom, "page-info").as_deref(),
+        Some("days 1–50 of 63 (page 1 of 2)")
+    );
+    assert_eq!(
+        attribute(&dom, "<tbody", "data-rows").as_deref(),
+        Some("50")
+    );
+    assert_eq!(dom.matches("imported: archive-2024").count(), 50);
+    assert!(dom.contains("class=\"dots imported\""), "no imported dots");
+    let newest_flagged = days
+        .iter()
+        .rev()
+        .take(50)
+        .find(|d| !d["flags"].as_array().unwrap().is_empty())
+        .expect("a flagged day among the newest 50");
+    for flag in newest_flagged["flags"].as_array().unwrap() {
+        let shown = format!(
+            "{} ({}): </b>{}",
+            flag["kind"].as_str().unwrap().replace('_', " "),
+            flag["parameter"].as_str().unwrap(),
+            html_text(flag["message"].as_str().unwrap())
+        );
+        assert!(dom.contains(&shown), "the table lacks the reason {shown:?}");
+    }
+    let window = report["window_days"].as_u64().unwrap();
+    assert_eq!(
+        text_of(&dom, "band-definition"),
+        Some(format!(
+            "rolling mean ± 1 sample STD of the accepted days in the trailing {window} days \
+             (per segment)"
+        ))
+    );
+    for label in [
+        "Δω − mean [gon]",
+        "Δφ − mean [gon]",
+        "Δκ − mean [gon]",
+        "STD [m]",
+        "STD [gon]",
+        "RMS [m]",
+    ] {
+        assert!(
+            dom.contains(&format!("class=\"y-label\">{label}<")),
+            "no axis {label:?}"
+        );
+    }
+    assert!(dom.matches("<span class=\"unit\">gon</span>").count() >= 6);
+
+    // Page 2: the oldest 13 days.
+    let dom = render(
+        &server,
+        "/?installation=fleet-a&page=2",
+        "dashboard-page-2.png",
+    )
+    .await;
+    assert_eq!(
+        text_of(&dom, "page-info").as_deref(),
+        Some("days 51–63 of 63 (page 2 of 2)")
+    );
+    assert_eq!(
+        attribute(&dom, "<tbody", "data-rows").as_deref(),
+        Some("13")
+    );
+    assert!(
+        dom.contains(&format!(">{}<", first)),
+        "page 2 lacks the first day"
+    );
+
+    // A zoom on 10 days keeps 10 points on each plot.
+    let (from, to) = (first + chrono::Days::new(20), first + chrono::Days::new(29));
+    let dom = render(
+        &server,
+        &format!("/?installation=fleet-a&from={from}&to={to}"),
+        "dashboard-zoom.png",
+    )
+    .await;
+    for chart in [
+        "chart-omega",
+        "chart-phi",
+        "chart-kappa",
+        "chart-eo-position",
+        "chart-dg",
+    ] {
+        assert_eq!(
+            attribute(&dom, &format!("id=\"{chart}\""), "data-points").as_deref(),
+            Some("10"),
+            "{chart} zoomed to {from}…{to}"
+        );
+    }
+
+    // Arc seconds and mgon: units everywhere, the recommendation converted from gon.
+    for (unit, per_gon) in [("arcsec", 3240.0), ("mgon", 1000.0)] {
+        let dom = render(
+            &server,
+            &format!("/?installation=fleet-a&unit={unit}"),
+            &format!("dashboard-{unit}.png"),
+        )
+        .await;
+        assert!(dom.contains(&format!("class=\"y-label\">Δκ − mean [{unit}]<")));
+        assert!(dom.contains(&format!("class=\"y-label\">STD [{unit}]<")));
+        assert!(
+            dom.matches(&format!("<span class=\"unit\">{unit}</span>"))
+                .count()
+                >= 6
+        );
+        assert!(dom.contains(&format!("Recommended calibration [{unit}]")));
+        for angle in ["omega", "phi", "kappa"] {
+            let gon = report["recommended"]["boresight"][angle]["value"]
+                .as_f64()
+                .unwrap();
+            let shown = format!(">{:.2}<", gon * per_gon);
+            assert!(
+                dom.contains(&shown),
+                "{unit}: no recommended {angle} {shown}"
+            );
+        }
+    }
+    server.stop().await;
+}

@@ -17,9 +17,18 @@ const PAGE_ROWS = 50;
 const UNIT_RAD = { gon: Math.PI / 200, deg: Math.PI / 180, rad: 1, mgon: Math.PI / 200000, mdeg: Math.PI / 180000, arcsec: Math.PI / 648000 };
 const UNIT_DIGITS = { gon: 5, deg: 5, rad: 7, mgon: 2, mdeg: 2, arcsec: 2 };
 
+// A link may fix the angle unit, the zoom and the table page, so a view can be bookmarked or
+// sent (and loaded by the headless test): `?installation=ID&unit=arcsec&from=2001-02-01&to=
+// 2001-02-28&page=2`. Invalid values are ignored.
+const linkParams = new URLSearchParams(location.search);
+const linkDay = (key) => (/^\d{4}-\d{2}-\d{2}$/.test(linkParams.get(key) || "") ? linkParams.get(key) : null);
+const linkUnit = Object.prototype.hasOwnProperty.call(UNIT_RAD, linkParams.get("unit")) ? linkParams.get("unit") : null;
+let linkPage = Math.max(0, (parseInt(linkParams.get("page"), 10) || 1) - 1);
+
 const state = {
   raw: null, report: null, installation: null, selected: null, demo: null,
-  unit: localStorage.getItem("dgcal.unit") || "", page: 0, zoom: [null, null],
+  unit: linkUnit || localStorage.getItem("dgcal.unit") || "", page: 0,
+  zoom: [linkDay("from"), linkDay("to")],
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -619,7 +628,9 @@ async function showInstallation(id) {
   const report = state.report;
   state.installation = id;
   state.selected = null;
-  state.page = 0;
+  // The link's page on the first view, the newest page after.
+  state.page = linkPage;
+  linkPage = 0;
   $("band-definition").textContent =
     `rolling mean ± 1 sample STD of the accepted days in the trailing ${raw.window_days} days (per segment)`;
   render();
@@ -664,6 +675,8 @@ const setZoom = () => {
 };
 $("zoom-from").addEventListener("change", setZoom);
 $("zoom-to").addEventListener("change", setZoom);
+$("zoom-from").value = state.zoom[0] || "";
+$("zoom-to").value = state.zoom[1] || "";
 $("zoom-reset").addEventListener("click", () => { $("zoom-from").value = ""; $("zoom-to").value = ""; setZoom(); });
 $("unit-select").value = state.unit;
 $("unit-select").addEventListener("change", () => {
