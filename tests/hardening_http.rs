@@ -528,3 +528,43 @@ async fn stricter_input_is_refused_with_its_pointer() {
     assert_eq!(again["job"], first["job"]);
     server.stop().await;
 }
+
+/// `supersedes` withdraws a flight, so it needs the right to withdraw (admin), not only ingest.
+#[tokio::test]
+async fn superseding_a_flight_needs_the_admin_scope() {
+    let server = TestServer::start(|s| {
+        s.auth.tokens = vec![
+            token(
+                "pipeline",
+                "pipeline-secret",
+                vec![Scope::Ingest, Scope::CreateInstallations, Scope::Read],
+                None,
+            ),
+            token("ops", "ops-secret", vec![Scope::Admin], None),
+        ];
+    })
+    .await;
+    let doc = flight(INSTALLATION, "f1", "2016-06-22");
+    let (status, body) = server
+        .post_flight(INSTALLATION, &doc, Some("pipeline-secret"))
+        .await;
+    assert_eq!(status, 202, "{body}");
+    let mut corrected = flight(INSTALLATION, "f2", "2016-06-23");
+    corrected["supersedes"] = "f1".into();
+    let (status, body) = server
+        .post_flight(INSTALLATION, &corrected, Some("pipeline-secret"))
+        .await;
+    assert_problem(status, &body, 403, None);
+    assert!(body["detail"].as_str().unwrap().contains("admin"), "{body}");
+    let path = format!("/v1/installations/{INSTALLATION}/flights/f2/history");
+    assert_eq!(server.get(&path, Some("ops-secret")).await.0, 404);
+    let (status, body) = server
+        .post_flight(INSTALLATION, &corrected, Some("ops-secret"))
+        .await;
+    assert_eq!(status, 202, "{body}");
+    let path = format!("/v1/installations/{INSTALLATION}/flights/f1/history");
+    let (_, history) = server.get(&path, Some("ops-secret")).await;
+    assert_eq!(history["withdrawn"], true);
+    assert_eq!(history["withdrawals"][0]["actor"], "ops");
+    server.stop().await;
+}

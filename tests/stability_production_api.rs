@@ -363,6 +363,96 @@ async fn jobs_are_listed_with_filters_and_pages_and_a_changed_document_names_its
     assert_problem(status, &body, 409, None);
     let detail = body["detail"].as_str().unwrap();
     assert!(detail.contains("camera, day differ"), "{detail}");
-    assert!(detail.contains("superseded_by"), "{detail}");
+    assert!(detail.contains("\"supersedes\": \"1\""), "{detail}");
+    server.stop().await;
+}
+
+/// Issue 12's one-step correction: a document posted with `supersedes` withdraws the wrong
+/// flight in the same transaction; refused with nothing stored where the old flight is
+/// unknown, is the flight itself, or was superseded already.
+#[tokio::test]
+async fn a_corrected_document_supersedes_the_wrong_flight_in_one_step() {
+    let server = TestServer::start(|_| {}).await;
+    let ids = two_flights_on_one_day(&server).await;
+    let base = format!("/v1/installations/{INSTALLATION}/flights");
+    // flight-1 belonged to the next day: its corrected document, under a new flight_id.
+    let options = PaperOptions {
+        installation: INSTALLATION.into(),
+        kappa_jump: false,
+        ..PaperOptions::default()
+    };
+    let mut corrected =
+        serde_json::to_value(&paper_days(&options, 2, 11).pop().unwrap().document).unwrap();
+    corrected["day"] = "2001-03-02".into();
+    corrected["flight_id"] = "flight-1b".into();
+
+    for (supersedes, pointer) in [
+        ("nope", "/supersedes"),
+        ("flight-1b", "/supersedes"),
+        ("../x", "/supersedes"),
+    ] {
+        corrected["supersedes"] = supersedes.into();
+        let (status, body) = server.post_flight(INSTALLATION, &corrected, None).await;
+        assert_problem(status, &body, 422, Some(pointer));
+        let (status, _) = server.get(&format!("{base}/flight-1b/history"), None).await;
+        assert_eq!(
+            status, 404,
+            "flight-1b stored by a refused post ({supersedes})"
+        );
+        let (_, history) = server.get(&format!("{base}/flight-1/history"), None).await;
+        assert_eq!(history["withdrawn"], false, "{supersedes}: {history}");
+    }
+
+    corrected["supersedes"] = "flight-1".into();
+    let (status, body) = server.post_flight(INSTALLATION, &corrected, None).await;
+    assert_eq!(status, 202, "{body}");
+    // At once: flight-1 is out, the day is flight-0's alone.
+    let (_, history) = server.get(&format!("{base}/flight-1/history"), None).await;
+    assert_eq!(history["withdrawn"], true, "{history}");
+    let step = &history["withdrawals"][0];
+    assert_eq!(step["superseded_by"], "flight-1b");
+    assert_eq!(step["actor"], "anonymous");
+    assert!(
+        step["reason"].as_str().unwrap().contains("flight-1b"),
+        "{step}"
+    );
+    assert_eq!(
+        server.wait_for_job(body["job"].as_i64().unwrap()).await["state"],
+        "succeeded"
+    );
+    let report = server.settled_stability(INSTALLATION).await;
+    assert_eq!(day(&report, "2001-03-01")["flights"], json!([ids[0]]));
+    assert_eq!(day(&report, "2001-03-02")["flights"], json!(["flight-1b"]));
+    // The same post again is a repeat, not a second withdrawal.
+    let (status, _) = server.post_flight(INSTALLATION, &corrected, None).await;
+    assert_eq!(status, 200);
+    let (_, history) = server.get(&format!("{base}/flight-1/history"), None).await;
+    assert_eq!(history["withdrawals"].as_array().unwrap().len(), 1);
+
+    // Superseding flight-1 once more: a conflict naming its successor, nothing stored.
+    corrected["flight_id"] = "flight-1c".into();
+    let (status, body) = server.post_flight(INSTALLATION, &corrected, None).await;
+    assert_problem(status, &body, 409, None);
+    assert!(
+        body["detail"].as_str().unwrap().contains("\"flight-1b\""),
+        "{body}"
+    );
+    assert_eq!(
+        server
+            .get(&format!("{base}/flight-1c/history"), None)
+            .await
+            .0,
+        404
+    );
+    // Restoring the wrong flight brings it back beside its correction.
+    let (status, body) = post(
+        &server,
+        &format!("{base}/flight-1/restore"),
+        &json!({"reason": "both flights were flown"}),
+    )
+    .await;
+    assert_eq!(status, 200, "{body}");
+    let report = server.settled_stability(INSTALLATION).await;
+    assert_eq!(day(&report, "2001-03-01")["flights"], json!(ids));
     server.stop().await;
 }

@@ -30,6 +30,11 @@ pub struct FlightDocument {
     /// frames"); absent: one local Cartesian frame.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frame: Option<FrameDocument>,
+    /// The flight_id of an earlier flight of this installation that this document corrects
+    /// (issue 12, "Correcting mistakes"): storing this flight withdraws that one in the same
+    /// transaction, `superseded_by` this flight, kept for audit and reversible.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub supersedes: Option<String>,
 }
 
 /// `frame` as the document states it (flight-v1.md, conventions.md "Geodetic frames").

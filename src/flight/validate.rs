@@ -153,6 +153,20 @@ pub fn validate_document(
             ));
         }
     }
+    if let Some(earlier) = &doc.supersedes {
+        if !safe_id(earlier) {
+            return Err(FlightError::invalid(
+                "/supersedes",
+                format!("must be the flight_id of an earlier flight: {SAFE_ID_RULE}"),
+            ));
+        }
+        if *earlier == doc.flight_id {
+            return Err(FlightError::invalid(
+                "/supersedes",
+                "names this flight itself: a corrected document goes under a new flight_id",
+            ));
+        }
+    }
     let day = parse_day(&doc.day)
         .ok_or_else(|| FlightError::invalid("/day", format!("must be {DAY_RULE}")))?;
     let to_rad = doc.angle_unit.to_rad();

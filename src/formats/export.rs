@@ -233,5 +233,6 @@ fn result_as_document(result: &AdjustmentResult) -> Result<FlightDocument, Strin
         sigma_image_mm: None,
         adjustment: None,
         frame: None,
+        supersedes: None,
     })
 }

@@ -314,6 +314,7 @@ impl FlightParts {
             sigma_image_mm,
             adjustment: None,
             frame,
+            supersedes: None,
         })
     }
 }

@@ -53,8 +53,8 @@ pub async fn changed_document(
     ApiError::Conflict(format!(
         "flight {flight_id:?} exists with other content: {fields} differ (sha256 \
          {existing_sha256}, this one {posted_sha256}). To correct a flight, post the corrected \
-         document under a new flight_id and withdraw this one with \"superseded_by\" \
-         (POST …/flights/{flight_id}/withdraw)."
+         document under a new flight_id with \"supersedes\": \"{flight_id}\" (this one is \
+         withdrawn in the same step, kept for audit)."
     ))
 }
 

@@ -21,7 +21,7 @@ use crate::flight::{
 };
 use crate::settings::Scope;
 use crate::settings::sha256_hex;
-use crate::store::{FlightSummary, IngestOutcome, JobId, NewFlight, ResultSummary};
+use crate::store::{FlightSummary, IngestOutcome, JobId, NewFlight, ResultSummary, Supersession};
 use crate::telemetry::spawn_blocking_in_span;
 
 pub fn router() -> Router<AppState> {
@@ -77,6 +77,7 @@ struct Checked {
     day: NaiveDate,
     angle_unit: &'static str,
     sha256: String,
+    supersedes: Option<String>,
 }
 
 /// Parses and validates with the installation's defaults, off the runtime (a mission block can
@@ -107,6 +108,7 @@ async fn check(
             day: flight.day,
             angle_unit: document.angle_unit.name(),
             sha256: sha256_hex(&body),
+            supersedes: document.supersedes,
         })
     })
     .await
@@ -132,7 +134,9 @@ async fn installation_defaults(
     responses(
         (status = 202, description = "stored and queued", body = Accepted),
         (status = 200, description = "the same document again: its job", body = Accepted),
-        (status = 400, description = "not JSON"), (status = 409, description = "same flight_id, other content"),
+        (status = 400, description = "not JSON"),
+        (status = 403, description = "the token lacks create_installations for a new installation, or admin for `supersedes`"),
+        (status = 409, description = "same flight_id, other content; or `supersedes` names a flight withdrawn already"),
         (status = 413, description = "too large"), (status = 422, description = "invalid, with a JSON pointer"),
         (status = 503, description = "queue full; Retry-After"),
     ))]
@@ -174,11 +178,23 @@ pub async fn post_flight(
         document: &body,
         sha256: &checked.sha256,
     };
+    // Superseding withdraws the earlier flight: the right to withdraw.
+    if checked.supersedes.is_some() && !auth.allows(Scope::Admin) {
+        return Err(ApiError::Forbidden(scope_name(Scope::Admin)));
+    }
+    let actor = super::stability::reviewer(&auth.0);
+    let supersedes = checked.supersedes.as_deref().map(|flight_id| Supersession {
+        flight_id,
+        actor: &actor,
+    });
+    // Withdrawing the superseded flight changes the installation's statistics now.
+    let _change = supersedes.map(|_| state.forecasts.change(&installation));
     let outcome = state
         .store
         .ingest_flight_with_sources(
             &flight,
             &sources,
+            supersedes,
             state.settings.queue_bound,
             state.settings.max_attempts,
         )
@@ -187,7 +203,11 @@ pub async fn post_flight(
         IngestOutcome::Queued(job) => {
             state.wake.notify_one();
             metrics::counter!("dgcal_flights_ingested_total").increment(1);
-            tracing::info!(job.id = %job, flight_id = %checked.flight_id, bytes, "flight queued");
+            tracing::info!(job.id = %job, flight_id = %checked.flight_id, bytes,
+                supersedes = ?checked.supersedes, "flight queued");
+            if checked.supersedes.is_some() {
+                super::stability::refresh_recommendation(&state, &installation).await?;
+            }
             Ok(accepted(StatusCode::ACCEPTED, job))
         }
         IngestOutcome::Repeat(job) => Ok(accepted(StatusCode::OK, job)),
@@ -204,6 +224,25 @@ pub async fn post_flight(
         IngestOutcome::UnknownFlight => Err(ApiError::Internal(
             "ingest reported an unknown flight".into(),
         )),
+        IngestOutcome::UnknownSuperseded => Err(ApiError::invalid(
+            "/supersedes",
+            format!(
+                "{installation:?} has no flight {:?} to supersede",
+                checked.supersedes.unwrap_or_default()
+            ),
+        )),
+        IngestOutcome::SupersededWithdrawn { superseded_by } => Err(ApiError::Conflict(format!(
+            "flight {:?} is withdrawn already{}: restore it first, or supersede {}",
+            checked.supersedes.unwrap_or_default(),
+            superseded_by
+                .as_deref()
+                .map(|s| format!(", superseded by {s:?}"))
+                .unwrap_or_default(),
+            superseded_by
+                .as_deref()
+                .map(|s| format!("{s:?}"))
+                .unwrap_or_else(|| "the flight that replaced it".into()),
+        ))),
     }
 }
 
@@ -283,6 +322,9 @@ pub async fn rerun(
         }
         IngestOutcome::QueueFull { queued } => Err(queue_full(queued)),
         IngestOutcome::UnknownFlight => Err(ApiError::NotFound(format!("no flight {flight_id:?}"))),
+        IngestOutcome::UnknownSuperseded | IngestOutcome::SupersededWithdrawn { .. } => {
+            Err(ApiError::Internal("a rerun supersedes nothing".into()))
+        }
         other => Err(ApiError::Internal(format!("rerun: unexpected {other:?}"))),
     }
 }

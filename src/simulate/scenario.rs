@@ -305,6 +305,7 @@ pub fn assemble(
         sigma_image_mm: Some(header.sigma_image_mm),
         adjustment: Some(header.adjustment),
         frame: None,
+        supersedes: None,
     };
     SimulatedFlight { document, truth }
 }

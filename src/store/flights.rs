@@ -34,6 +34,18 @@ pub enum IngestOutcome {
     QueueFull { queued: i64 },
     /// Rerun of a flight that does not exist.
     UnknownFlight,
+    /// The document supersedes a flight the installation does not have.
+    UnknownSuperseded,
+    /// The document supersedes a flight that is withdrawn already (by `superseded_by`, where
+    /// another correction replaced it).
+    SupersededWithdrawn { superseded_by: Option<String> },
+}
+
+/// A corrected document's `supersedes`: the earlier flight it replaces, and who posted it.
+#[derive(Debug, Clone, Copy)]
+pub struct Supersession<'a> {
+    pub flight_id: &'a str,
+    pub actor: &'a str,
 }
 
 /// One row of a flight listing, with its latest job.
@@ -136,16 +148,19 @@ impl Store {
         queue_bound: u64,
         max_attempts: u32,
     ) -> Result<IngestOutcome, StoreError> {
-        self.ingest_flight_with_sources(flight, &[], queue_bound, max_attempts)
+        self.ingest_flight_with_sources(flight, &[], None, queue_bound, max_attempts)
             .await
     }
 
     /// [`Self::ingest_flight`] with the native files the document was converted from, stored
-    /// in the same transaction (only with a new flight: a repeat keeps the first sources).
+    /// in the same transaction (only with a new flight: a repeat keeps the first sources),
+    /// and with the earlier flight the document `supersedes` withdrawn in that transaction
+    /// too (`superseded_by` the new flight): both land, or neither.
     pub async fn ingest_flight_with_sources(
         &self,
         flight: &NewFlight<'_>,
         sources: &[super::sources::SourceFile],
+        supersedes: Option<Supersession<'_>>,
         queue_bound: u64,
         max_attempts: u32,
     ) -> Result<IngestOutcome, StoreError> {
@@ -209,6 +224,40 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?;
         super::sources::insert(&mut tx, row_id, sources).await?;
+        if let Some(earlier) = supersedes {
+            let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "select f.id, {} as withdrawn,
+                   (select w.superseded_by from flight_withdrawals w where w.flight = f.id
+                    order by w.id desc limit 1) as superseded_by
+                 from flights f where f.installation = ? and f.flight_id = ?",
+                super::withdrawals::WITHDRAWN
+            )))
+            .bind(flight.installation)
+            .bind(earlier.flight_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+            let Some(row) = row else {
+                return Ok(IngestOutcome::UnknownSuperseded);
+            };
+            if row.try_get::<bool, _>("withdrawn")? {
+                return Ok(IngestOutcome::SupersededWithdrawn {
+                    superseded_by: row.try_get("superseded_by")?,
+                });
+            }
+            sqlx::query(
+                "insert into flight_withdrawals (flight, withdrawn, reason, superseded_by, actor)
+                 values (?, 1, ?, ?, ?)",
+            )
+            .bind(row.try_get::<i64, _>("id")?)
+            .bind(format!(
+                "superseded by flight {} (a corrected document posted with supersedes)",
+                flight.flight_id
+            ))
+            .bind(flight.flight_id)
+            .bind(earlier.actor)
+            .execute(&mut *tx)
+            .await?;
+        }
         let job = insert_job(&mut tx, row_id, max_attempts, None).await?;
         // Acknowledge only what lands in the file a restart opens.
         self.check_file()?;

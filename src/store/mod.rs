@@ -37,7 +37,7 @@ use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
 pub use day_records::{DAY_RECORD_FORMAT, StoredDayRecord, encode_day_record};
-pub use flights::{FlightSummary, IngestOutcome, NewFlight, StoredFlight};
+pub use flights::{FlightSummary, IngestOutcome, NewFlight, StoredFlight, Supersession};
 pub use installations::{Installation, InstallationSettings, PriorSettings, SettingsRevision};
 pub use jobs::{ClaimedJob, JobId, JobState, JobView, QueueCounts};
 pub use results::{ResultColumns, ResultSummary};
