@@ -184,8 +184,12 @@ async fn settings_are_validated_versioned_and_decide_the_unit_and_the_thresholds
 
 /// Posts simulated paper days re-dated to one day (two flights on it) and waits for them.
 async fn two_flights_on_one_day(server: &TestServer) -> Vec<String> {
+    two_flights_on_one_day_in(server, INSTALLATION).await
+}
+
+async fn two_flights_on_one_day_in(server: &TestServer, installation: &str) -> Vec<String> {
     let options = PaperOptions {
-        installation: INSTALLATION.into(),
+        installation: installation.into(),
         kappa_jump: false,
         ..PaperOptions::default()
     };
@@ -195,7 +199,7 @@ async fn two_flights_on_one_day(server: &TestServer) -> Vec<String> {
         let mut doc = serde_json::to_value(&sim.document).unwrap();
         doc["day"] = "2001-03-01".into();
         doc["flight_id"] = format!("flight-{k}").into();
-        let (status, body) = server.post_flight(INSTALLATION, &doc, None).await;
+        let (status, body) = server.post_flight(installation, &doc, None).await;
         assert_eq!(status, 202, "{body}");
         jobs.push(body["job"].as_i64().unwrap());
         ids.push(format!("flight-{k}"));
@@ -454,5 +458,105 @@ async fn a_corrected_document_supersedes_the_wrong_flight_in_one_step() {
     assert_eq!(status, 200, "{body}");
     let report = server.settled_stability(INSTALLATION).await;
     assert_eq!(day(&report, "2001-03-01")["flights"], json!(ids));
+    server.stop().await;
+}
+
+/// The value of the gauge `name{labels}` in a Prometheus text exposition.
+fn gauge(metrics: &str, name: &str, labels: &str) -> Option<f64> {
+    let key = format!("{name}{{{labels}}} ");
+    metrics
+        .lines()
+        .find_map(|l| l.strip_prefix(&key))
+        .map(|v| v.trim().parse().unwrap())
+}
+
+/// The Alertmanager gauges carry the values their definitions give on the installation's
+/// report (issue 12, "Alerts"): deviation of the latest day from the recommendation in σ,
+/// days since the last accepted day, flagged days in the last 30 days, the last σ0.
+#[tokio::test]
+async fn the_gauges_hold_the_reports_figures() {
+    let server = TestServer::start(|_| {}).await;
+    // An installation of its own: the metrics recorder is the process's, shared by the tests.
+    const INSTALLATION: &str = "gauge-check";
+    two_flights_on_one_day_in(&server, INSTALLATION).await;
+    // Recent imported days, the last one far off in κ.
+    let today = chrono::Utc::now().date_naive();
+    let days: Vec<Value> = (0..8u64)
+        .map(|k| {
+            let off = if k == 7 { 0.05 } else { 0.001 * (k % 2) as f64 };
+            json!({"day": (today - chrono::Days::new(12 - k)).to_string(),
+                   "boresight": [0.4859, 0.0628 - off / 10.0, -0.1294 + off],
+                   "boresight_sigma": [0.0005, 0.0006, 0.0007]})
+        })
+        .collect();
+    let (status, body) = post(
+        &server,
+        &format!("/v1/installations/{INSTALLATION}/calibrations"),
+        &json!({"angle_unit": "gon", "source": "archive", "days": days}),
+    )
+    .await;
+    assert_eq!(status, 200, "{body}");
+    let report = server.settled_stability(INSTALLATION).await;
+    let days = report["days"].as_array().unwrap();
+    let last = days.last().unwrap();
+    assert_eq!(last["excluded"], true, "the far-off day: {last}");
+    let accepted = days.iter().rev().find(|d| d["excluded"] == false).unwrap();
+    let day_of = |d: &Value| {
+        chrono::NaiveDate::parse_from_str(d["day"].as_str().unwrap(), "%Y-%m-%d").unwrap()
+    };
+    let since_accepted = (today - day_of(accepted)).num_days() as f64;
+    let month_ago = today - chrono::Days::new(30);
+    let flagged = days
+        .iter()
+        .filter(|d| day_of(d) > month_ago && !d["flags"].as_array().unwrap().is_empty())
+        .count() as f64;
+    assert!(flagged >= 1.0);
+    let sigma0 = days
+        .iter()
+        .rev()
+        .find_map(|d| d["sigma0"].as_f64())
+        .expect("the posted flights' σ0");
+    let labels = format!("installation=\"{INSTALLATION}\"");
+    // The gauges are set when the background analysis has looked at the report.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    let metrics = loop {
+        let metrics = server.get_text("/metrics").await;
+        if gauge(&metrics, "dgcal_stability_flagged_days_30d", &labels) == Some(flagged) {
+            break metrics;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "gauges not set: {metrics}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    };
+    assert_eq!(
+        gauge(&metrics, "dgcal_stability_days_since_accepted", &labels),
+        Some(since_accepted)
+    );
+    let shown = gauge(&metrics, "dgcal_stability_last_sigma0", &labels).unwrap();
+    assert!((shown - sigma0).abs() < 1e-9, "{shown} against {sigma0}");
+    for angle in ["omega", "phi", "kappa"] {
+        let (x, r) = (
+            &last["boresight"][angle],
+            &report["recommended"]["boresight"][angle],
+        );
+        let sigma =
+            (x["sigma"].as_f64().unwrap().powi(2) + r["sigma"].as_f64().unwrap().powi(2)).sqrt();
+        let expected = (x["value"].as_f64().unwrap() - r["value"].as_f64().unwrap()).abs() / sigma;
+        let shown = gauge(
+            &metrics,
+            "dgcal_stability_boresight_deviation_sigma",
+            &format!("{labels},angle=\"{angle}\""),
+        )
+        .unwrap_or_else(|| panic!("no deviation gauge for {angle}"));
+        assert!(
+            (shown - expected).abs() < 1e-9 * expected.max(1.0),
+            "{angle}: {shown} against {expected}"
+        );
+        if angle == "kappa" {
+            assert!(shown > 10.0, "κ 0.05 gon off: {shown} σ");
+        }
+    }
     server.stop().await;
 }

@@ -334,3 +334,139 @@ async fn deliveries_survive_a_receiver_that_is_down_and_are_signed() {
     task.abort();
     server.stop().await;
 }
+
+/// A change point (CUSUM or χ² test) raises `change_point`; the event waits in the database's
+/// outbox while the receiver is down, survives a restart of the service, and is delivered once
+/// by the restarted one, with the delivery id the log showed before.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_change_point_waits_in_the_outbox_across_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let settings = service_support::test_settings(dir.path());
+    let server = TestServer::start_with(settings.clone()).await;
+    let port = free_port().await;
+    let hooks = format!("/v1/installations/{INSTALLATION}/webhooks");
+    let (status, _) = server
+        .put(
+            &format!("/v1/installations/{INSTALLATION}"),
+            &json!({}),
+            None,
+        )
+        .await;
+    assert_eq!(status, 200);
+    let (status, hook) = post(
+        &server,
+        &hooks,
+        &json!({
+            "url": format!("http://127.0.0.1:{port}/hook"),
+            "secret": SECRET,
+            "events": ["change_point"],
+            "retry": {"initial_delay_ms": 100, "max_delay_ms": 200, "max_attempts": 100}
+        }),
+    )
+    .await;
+    assert_eq!(status, 201, "{hook}");
+    let log_path = format!("{hooks}/{}/deliveries", hook["id"]);
+
+    // 20 quiet days (κ alternating ±0.001 gon), then κ 0.02 gon higher for good.
+    let days: Vec<Value> = (0..26)
+        .map(|k| {
+            let kappa = -0.1294
+                + if k >= 20 {
+                    0.02
+                } else if k % 2 == 0 {
+                    0.001
+                } else {
+                    -0.001
+                };
+            json!({"day": format!("2026-11-{:02}", k + 1), "flight_id": format!("f{k}"),
+                   "boresight": [0.4859, 0.0628, kappa],
+                   "boresight_sigma": [0.001, 0.001, 0.001]})
+        })
+        .collect();
+    let (status, body) = post(
+        &server,
+        &format!("/v1/installations/{INSTALLATION}/calibrations"),
+        &json!({"angle_unit": "gon", "source": "archive", "days": days}),
+    )
+    .await;
+    assert_eq!(status, 200, "{body}");
+    let report = server.settled_stability(INSTALLATION).await;
+    let change_days: Vec<&str> = report["days"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|d| {
+            d["flags"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|f| f["kind"] == "cusum" || f["kind"] == "change_test")
+        })
+        .map(|d| d["day"].as_str().unwrap())
+        .collect();
+    assert!(
+        !change_days.is_empty() && change_days.iter().all(|d| *d >= "2026-11-21"),
+        "change points on {change_days:?}"
+    );
+
+    // The receiver is down: every change point is pending, tried at least twice.
+    let mut pending = Vec::new();
+    for _ in 0..200 {
+        let (_, log) = server.get(&log_path, None).await;
+        pending = log.as_array().unwrap().clone();
+        if !pending.is_empty()
+            && pending
+                .iter()
+                .all(|d| d["state"] == "pending" && d["log"].as_array().unwrap().len() >= 2)
+        {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(!pending.is_empty(), "no change_point delivery queued");
+    for d in &pending {
+        assert_eq!(d["event"], "change_point", "{d}");
+        assert_eq!(d["state"], "pending", "{d}");
+        assert!(d["log"].as_array().unwrap().len() >= 2, "{d}");
+    }
+    let mut ids: Vec<String> = pending.iter().map(|d| d["id"].to_string()).collect();
+    ids.sort();
+    server.stop().await;
+
+    // Restarted on the same database, with the receiver up: each delivered once.
+    let inbox: Inbox = Arc::default();
+    let task = receiver(port, inbox.clone()).await;
+    let server = TestServer::start_with(settings).await;
+    wait_until(&inbox, "the change points", |r| {
+        events(r, "change_point").len() >= ids.len()
+    })
+    .await;
+    settle(&inbox).await;
+    let got = inbox.lock().unwrap().clone();
+    let mut delivered: Vec<String> = got.iter().map(|r| r.delivery.clone()).collect();
+    delivered.sort();
+    assert_eq!(delivered, ids, "each pending delivery once, under its id");
+    for r in &got {
+        assert_eq!(r.event, "change_point");
+        assert_eq!(r.signature, expected_signature(&r.body));
+        let body: Value = serde_json::from_slice(&r.body).unwrap();
+        assert!(
+            change_days.contains(&body["data"]["day"].as_str().unwrap()),
+            "{body}"
+        );
+        assert!(
+            ["cusum", "change_test"].contains(&body["data"]["test"].as_str().unwrap()),
+            "{body}"
+        );
+    }
+    let (_, log) = server.get(&log_path, None).await;
+    assert!(
+        log.as_array()
+            .unwrap()
+            .iter()
+            .all(|d| d["state"] == "delivered"),
+        "{log}"
+    );
+    task.abort();
+    server.stop().await;
+}
