@@ -145,6 +145,7 @@ mod tests {
             .ingest_flight_with_sources(
                 &new_flight("f1", "2001-01-29", b"{}", "aa"),
                 &sources,
+                None,
                 10,
                 3,
             )
@@ -200,6 +201,7 @@ mod tests {
             .ingest_flight_with_sources(
                 &new_flight("f1", "2001-01-29", b"{}", "aa"),
                 &sources[..1],
+                None,
                 10,
                 3,
             )
