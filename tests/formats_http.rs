@@ -248,6 +248,20 @@ async fn a_photoscan_project_is_ingested_adjusted_and_kept_for_audit() {
     changed[3] = field("sigma_image_um", "3");
     let (status, body) = post(&server, INSTALLATION, &changed).await;
     assert_problem(status, &body, 409, None);
+    // The corrected files under a new flight_id, superseding the first: an unknown flight is
+    // refused at the document's /supersedes; the right one is withdrawn in the same step.
+    let mut corrected = sxb_parts("sxb-psz-2");
+    corrected[3] = field("sigma_image_um", "3");
+    corrected.push(field("supersedes", "sxb-nope"));
+    let (status, body) = post(&server, INSTALLATION, &corrected).await;
+    assert_problem(status, &body, 422, Some("/supersedes"));
+    corrected.pop();
+    corrected.push(field("supersedes", "sxb-psz"));
+    let (status, body) = post(&server, INSTALLATION, &corrected).await;
+    assert_eq!(status, 202, "{body}");
+    let (_, history) = server.get(&format!("{base}/history"), None).await;
+    assert_eq!(history["withdrawn"], true, "{history}");
+    assert_eq!(history["withdrawals"][0]["superseded_by"], "sxb-psz-2");
     server.stop().await;
 }
 

@@ -25,9 +25,10 @@ use crate::telemetry::spawn_blocking_in_span;
 /// File parts of a flight, by role.
 pub const FILE_ROLES: [&str; 5] = ["eo", "measurements", "control", "camera", "project"];
 
-/// Text fields: `dgcal convert`'s flags (`_` for `-`), the flight's identity, and `adjustment`
-/// (a JSON object over the converted document's own).
-pub const FIELDS: [&str; 14] = [
+/// Text fields: `dgcal convert`'s flags (`_` for `-`), the flight's identity, `adjustment`
+/// (a JSON object over the converted document's own) and `supersedes` (the document's field:
+/// the flight this one corrects).
+pub const FIELDS: [&str; 15] = [
     "format",
     "flight_id",
     "day",
@@ -42,6 +43,7 @@ pub const FIELDS: [&str; 14] = [
     "chunk",
     "angle_unit",
     "adjustment",
+    "supersedes",
 ];
 
 /// The document made of the parts, and the parts themselves.
@@ -224,6 +226,7 @@ pub async fn convert(
             other => part("adjustment", other.to_string()),
         })?),
     };
+    let supersedes = field("supersedes");
     spawn_blocking_in_span(move || -> Result<Converted, ApiError> {
         let (read, options) = request
             .options()
@@ -247,6 +250,7 @@ pub async fn convert(
             let own = document.adjustment.take().unwrap_or_default();
             document.adjustment = Some(merge_adjustment(posted, &own));
         }
+        document.supersedes = supersedes;
         let document = serde_json::to_vec_pretty(&document)
             .map_err(|e| ApiError::Internal(format!("the converted document: {e}")))?;
         // The flight's files, then the profile and the geoid grid, moved out of the request.
