@@ -364,19 +364,6 @@ fn html_text(text: &str) -> String {
         .replace('>', "&gt;")
 }
 
-/// Imports `days` (paper-like values) into `installation` under `source`.
-async fn import_days(server: &TestServer, installation: &str, source: &str, days: Vec<Value>) {
-    let body = json!({"angle_unit": "gon", "source": source, "days": days});
-    let (status, answer) = server
-        .post_raw(
-            &format!("/v1/installations/{installation}/calibrations"),
-            serde_json::to_vec(&body).unwrap(),
-            None,
-        )
-        .await;
-    assert_eq!(status, 200, "{answer}");
-}
-
 /// Issue 12's dashboard items, each read from the page as a user sees it without a click: the
 /// main page lists every installation with its status (as `/v1/overview` has it), the compare
 /// view holds both series, the days table shows flag reasons and imported badges and pages
@@ -401,7 +388,7 @@ async fn the_dashboard_shows_status_paging_reasons_units_zoom_and_comparison() {
                    "eo_std_position_m": pos, "eo_std_attitude": att, "dg_forecast_rms_m": dg})
         })
         .collect();
-    import_days(&server, "fleet-a", "archive-2024", recent).await;
+    server.import_days("fleet-a", "archive-2024", recent).await;
     let paper: Vec<Value> = PAPER
         .iter()
         .map(|(day, pos, att, bore, dg)| {
@@ -409,7 +396,9 @@ async fn the_dashboard_shows_status_paging_reasons_units_zoom_and_comparison() {
                    "eo_std_attitude": att, "dg_forecast_rms_m": dg})
         })
         .collect();
-    import_days(&server, "fleet-b", "cramer-stallmann-2001", paper).await;
+    server
+        .import_days("fleet-b", "cramer-stallmann-2001", paper)
+        .await;
     let report = server.settled_stability("fleet-a").await;
     server.settled_stability("fleet-b").await;
     let days = report["days"].as_array().unwrap();

@@ -489,13 +489,7 @@ async fn the_gauges_hold_the_reports_figures() {
                    "boresight_sigma": [0.0005, 0.0006, 0.0007]})
         })
         .collect();
-    let (status, body) = post(
-        &server,
-        &format!("/v1/installations/{INSTALLATION}/calibrations"),
-        &json!({"angle_unit": "gon", "source": "archive", "days": days}),
-    )
-    .await;
-    assert_eq!(status, 200, "{body}");
+    server.import_days(INSTALLATION, "archive", days).await;
     let report = server.settled_stability(INSTALLATION).await;
     let days = report["days"].as_array().unwrap();
     let last = days.last().unwrap();

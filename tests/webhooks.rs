@@ -75,6 +75,11 @@ fn expected_signature(body: &[u8]) -> String {
     format!("sha256={}", hex::encode(mac.finalize().into_bytes()))
 }
 
+async fn create_installation(server: &TestServer) {
+    let path = format!("/v1/installations/{INSTALLATION}");
+    assert_eq!(server.put(&path, &json!({}), None).await.0, 200);
+}
+
 async fn post(server: &TestServer, path: &str, body: &Value) -> (u16, Value) {
     server
         .post_raw(path, serde_json::to_vec(body).unwrap(), None)
@@ -125,14 +130,7 @@ fn events(inbox: &[Received], kind: &str) -> Vec<Value> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn deliveries_survive_a_receiver_that_is_down_and_are_signed() {
     let server = TestServer::start(|_| {}).await;
-    let (status, _) = server
-        .put(
-            &format!("/v1/installations/{INSTALLATION}"),
-            &json!({}),
-            None,
-        )
-        .await;
-    assert_eq!(status, 200);
+    create_installation(&server).await;
     let port = free_port().await;
     let hooks = format!("/v1/installations/{INSTALLATION}/webhooks");
 
@@ -345,14 +343,7 @@ async fn a_change_point_waits_in_the_outbox_across_a_restart() {
     let server = TestServer::start_with(settings.clone()).await;
     let port = free_port().await;
     let hooks = format!("/v1/installations/{INSTALLATION}/webhooks");
-    let (status, _) = server
-        .put(
-            &format!("/v1/installations/{INSTALLATION}"),
-            &json!({}),
-            None,
-        )
-        .await;
-    assert_eq!(status, 200);
+    create_installation(&server).await;
     let (status, hook) = post(
         &server,
         &hooks,
@@ -383,13 +374,7 @@ async fn a_change_point_waits_in_the_outbox_across_a_restart() {
                    "boresight_sigma": [0.001, 0.001, 0.001]})
         })
         .collect();
-    let (status, body) = post(
-        &server,
-        &format!("/v1/installations/{INSTALLATION}/calibrations"),
-        &json!({"angle_unit": "gon", "source": "archive", "days": days}),
-    )
-    .await;
-    assert_eq!(status, 200, "{body}");
+    server.import_days(INSTALLATION, "archive", days).await;
     let report = server.settled_stability(INSTALLATION).await;
     let change_days: Vec<&str> = report["days"]
         .as_array()

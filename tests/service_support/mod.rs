@@ -162,6 +162,19 @@ impl TestServer {
         into_json(request.send().await.unwrap()).await
     }
 
+    /// Imports per-day calibrations in gon from `source` (`POST …/calibrations`), asserting 200.
+    pub async fn import_days(&self, installation: &str, source: &str, days: Vec<Value>) {
+        let body = serde_json::json!({"angle_unit": "gon", "source": source, "days": days});
+        let (status, answer) = self
+            .post_raw(
+                &format!("/v1/installations/{installation}/calibrations"),
+                serde_json::to_vec(&body).unwrap(),
+                None,
+            )
+            .await;
+        assert_eq!(status, 200, "{answer}");
+    }
+
     /// Polls a job until it leaves queued/running.
     pub async fn wait_for_job(&self, job: i64) -> Value {
         wait_for_job(&self.client, &self.url(""), job).await
