@@ -14,8 +14,6 @@
 //! - per-strip attitude EO differences: kept per flight, as strips are only comparable within
 //!   the flight that flew them.
 
-use std::collections::BTreeMap;
-
 use chrono::NaiveDate;
 use nalgebra::{Matrix3, Vector3};
 
@@ -63,27 +61,33 @@ pub struct CombinedDay {
     pub eo_reference: Option<String>,
 }
 
+/// The identity of a record: day, source and flight id.
+fn record_key(r: &DayRecord) -> (NaiveDate, &str, &str) {
+    (
+        r.day,
+        r.source.as_str(),
+        r.flight_id.as_deref().unwrap_or(""),
+    )
+}
+
 /// Drops duplicates (same day, source and flight id: the later record in input order wins, as a
 /// re-import supersedes the earlier one) and combines the flights of each day, sorted by day.
 pub fn combine_days(records: &[&DayRecord]) -> Vec<CombinedDay> {
-    let mut unique: BTreeMap<(NaiveDate, &str, &str), &DayRecord> = BTreeMap::new();
-    for r in records {
-        unique.insert(
-            (
-                r.day,
-                r.source.as_str(),
-                r.flight_id.as_deref().unwrap_or(""),
-            ),
-            r,
-        );
+    let key = record_key;
+    // A stable sort keeps duplicates in input order: the last of each run of equal keys wins.
+    // (The store returns records by day, so this is one pass over sorted runs.)
+    let mut sorted: Vec<&DayRecord> = records.to_vec();
+    sorted.sort_by(|a, b| key(a).cmp(&key(b)));
+    let mut unique: Vec<&DayRecord> = Vec::with_capacity(sorted.len());
+    for r in sorted {
+        match unique.last_mut() {
+            Some(last) if key(last) == key(r) => *last = r,
+            _ => unique.push(r),
+        }
     }
-    let mut by_day: BTreeMap<NaiveDate, Vec<&DayRecord>> = BTreeMap::new();
-    for ((day, _, _), r) in unique {
-        by_day.entry(day).or_default().push(r);
-    }
-    by_day
-        .into_iter()
-        .map(|(day, flights)| combine(day, &flights))
+    unique
+        .chunk_by(|a, b| a.day == b.day)
+        .map(|flights| combine(flights[0].day, flights))
         .collect()
 }
 
@@ -164,36 +168,32 @@ type CombinedBoresight = ([f64; 3], Option<[f64; 3]>, Option<Matrix3<f64>>);
 
 fn combine_boresight(flights: &[&DayRecord]) -> CombinedBoresight {
     let k = flights.len() as f64;
-    let covariances: Option<Vec<Matrix3<f64>>> = flights
-        .iter()
-        .map(|r| {
-            r.boresight_covariance_rad2
-                .map(|c| Matrix3::from_fn(|i, j| c[i][j]))
-                .or_else(|| {
-                    r.boresight_sigma_rad
-                        .map(|s| Matrix3::from_diagonal(&Vector3::from(s).map(|v| v * v)))
-                })
-        })
-        .collect();
+    let covariance = |r: &DayRecord| {
+        r.boresight_covariance_rad2
+            .map(|c| Matrix3::from_fn(|i, j| c[i][j]))
+            .or_else(|| {
+                r.boresight_sigma_rad
+                    .map(|s| Matrix3::from_diagonal(&Vector3::from(s).map(|v| v * v)))
+            })
+    };
     let full = flights
         .iter()
         .all(|r| r.boresight_covariance_rad2.is_some());
-    if let Some(covs) = covariances {
-        // Weight matrices; a singular covariance falls through to the plain mean.
-        let weights: Option<Vec<Matrix3<f64>>> = covs.iter().map(|c| c.try_inverse()).collect();
-        if let Some(weights) = weights {
-            let total: Matrix3<f64> = weights.iter().sum();
-            if let Some(cov) = total.try_inverse() {
-                let rhs: Vector3<f64> = weights
-                    .iter()
-                    .zip(flights)
-                    .map(|(w, r)| w * Vector3::from(r.boresight_rad))
-                    .sum();
-                let x = cov * rhs;
-                let sigma = [0, 1, 2].map(|i| cov[(i, i)].sqrt());
-                return ([x[0], x[1], x[2]], Some(sigma), full.then_some(cov));
-            }
-        }
+    // Σ Σᵢ⁻¹ and Σ Σᵢ⁻¹ xᵢ in flight order; a missing or singular covariance falls through to
+    // the plain mean.
+    let weighted = flights.iter().try_fold(
+        (Matrix3::zeros(), Vector3::zeros()),
+        |(total, rhs): (Matrix3<f64>, Vector3<f64>), r| {
+            let w = covariance(r)?.try_inverse()?;
+            Some((total + w, rhs + w * Vector3::from(r.boresight_rad)))
+        },
+    );
+    if let Some((total, rhs)) = weighted
+        && let Some(cov) = total.try_inverse()
+    {
+        let x = cov * rhs;
+        let sigma = [0, 1, 2].map(|i| cov[(i, i)].sqrt());
+        return ([x[0], x[1], x[2]], Some(sigma), full.then_some(cov));
     }
     let mean = [0, 1, 2].map(|i| flights.iter().map(|r| r.boresight_rad[i]).sum::<f64>() / k);
     (mean, None, None)
@@ -201,61 +201,51 @@ fn combine_boresight(flights: &[&DayRecord]) -> CombinedBoresight {
 
 /// sqrt(mean of squares) per axis over the flights that have the figure.
 fn pooled(values: impl Iterator<Item = Option<[f64; 3]>>) -> Option<[f64; 3]> {
-    let present: Vec<[f64; 3]> = values.flatten().collect();
-    if present.is_empty() {
-        return None;
-    }
-    let n = present.len() as f64;
-    Some([0, 1, 2].map(|i| (present.iter().map(|v| v[i] * v[i]).sum::<f64>() / n).sqrt()))
+    let (n, sum) = values.flatten().fold((0usize, [0.0; 3]), |(n, s), v| {
+        (n + 1, [0, 1, 2].map(|i| s[i] + v[i] * v[i]))
+    });
+    (n > 0).then(|| sum.map(|s| (s / n as f64).sqrt()))
 }
 
 fn combine_sigma0(flights: &[&DayRecord]) -> Option<Sigma0Check> {
-    let checks: Vec<Sigma0Check> = flights.iter().filter_map(|r| r.sigma0).collect();
-    if checks.is_empty() {
+    let checks = || flights.iter().filter_map(|r| r.sigma0);
+    let n = checks().count() as f64;
+    if n == 0.0 {
         return None;
     }
-    let n = checks.len() as f64;
-    let sigma0 = (checks.iter().map(|c| c.sigma0 * c.sigma0).sum::<f64>() / n).sqrt();
+    let sigma0 = (checks().map(|c| c.sigma0 * c.sigma0).sum::<f64>() / n).sqrt();
     // The worst flight (largest statistic relative to its bound) speaks for the day.
-    let worst = checks
-        .iter()
-        .max_by(|a, b| {
-            let ra = a.statistic / a.threshold;
-            let rb = b.statistic / b.threshold;
-            ra.total_cmp(&rb)
-        })
-        .copied()?;
+    let worst = checks().max_by(|a, b| {
+        let ra = a.statistic / a.threshold;
+        let rb = b.statistic / b.threshold;
+        ra.total_cmp(&rb)
+    })?;
     Some(Sigma0Check {
         sigma0,
-        passed: checks.iter().all(|c| c.passed),
+        passed: checks().all(|c| c.passed),
         ..worst
     })
 }
 
-fn combine_tested(values: impl Iterator<Item = TestedValue>) -> Option<TestedValue> {
-    let values: Vec<TestedValue> = values.collect();
-    if values.is_empty() {
+fn combine_tested(values: impl Iterator<Item = TestedValue> + Clone) -> Option<TestedValue> {
+    let n = values.clone().count() as f64;
+    if n == 0.0 {
         return None;
     }
-    let weights: Vec<f64> = values.iter().map(|v| 1.0 / (v.sigma * v.sigma)).collect();
-    let total: f64 = weights.iter().sum();
+    let weight = |v: &TestedValue| 1.0 / (v.sigma * v.sigma);
+    let total: f64 = values.clone().map(|v| weight(&v)).sum();
+    let significant = values.clone().any(|v| v.significant);
     if !total.is_finite() || total <= 0.0 {
-        let n = values.len() as f64;
         return Some(TestedValue {
-            value: values.iter().map(|v| v.value).sum::<f64>() / n,
-            sigma: values.iter().map(|v| v.sigma).fold(0.0, f64::max),
-            significant: values.iter().any(|v| v.significant),
+            value: values.clone().map(|v| v.value).sum::<f64>() / n,
+            sigma: values.map(|v| v.sigma).fold(0.0, f64::max),
+            significant,
         });
     }
-    let value = values
-        .iter()
-        .zip(&weights)
-        .map(|(v, w)| v.value * w)
-        .sum::<f64>()
-        / total;
+    let value = values.map(|v| v.value * weight(&v)).sum::<f64>() / total;
     Some(TestedValue {
         value,
         sigma: total.sqrt().recip(),
-        significant: values.iter().any(|v| v.significant),
+        significant,
     })
 }
