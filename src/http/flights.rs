@@ -231,18 +231,19 @@ pub async fn post_flight(
                 checked.supersedes.unwrap_or_default()
             ),
         )),
-        IngestOutcome::SupersededWithdrawn { superseded_by } => Err(ApiError::Conflict(format!(
-            "flight {:?} is withdrawn already{}: restore it first, or supersede {}",
-            checked.supersedes.unwrap_or_default(),
-            superseded_by
-                .as_deref()
-                .map(|s| format!(", superseded by {s:?}"))
-                .unwrap_or_default(),
-            superseded_by
-                .as_deref()
-                .map(|s| format!("{s:?}"))
-                .unwrap_or_else(|| "the flight that replaced it".into()),
-        ))),
+        IngestOutcome::SupersededWithdrawn { superseded_by } => {
+            let earlier = checked.supersedes.unwrap_or_default();
+            Err(ApiError::Conflict(match superseded_by {
+                Some(next) => format!(
+                    "flight {earlier:?} is withdrawn already, superseded by {next:?}: restore it \
+                     first, or supersede {next:?}"
+                ),
+                None => format!(
+                    "flight {earlier:?} is withdrawn already: restore it first, or supersede the \
+                     flight that replaced it"
+                ),
+            }))
+        }
     }
 }
 

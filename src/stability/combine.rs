@@ -73,15 +73,14 @@ fn record_key(r: &DayRecord) -> (NaiveDate, &str, &str) {
 /// Drops duplicates (same day, source and flight id: the later record in input order wins, as a
 /// re-import supersedes the earlier one) and combines the flights of each day, sorted by day.
 pub fn combine_days(records: &[&DayRecord]) -> Vec<CombinedDay> {
-    let key = record_key;
     // A stable sort keeps duplicates in input order: the last of each run of equal keys wins.
     // (The store returns records by day, so this is one pass over sorted runs.)
     let mut sorted: Vec<&DayRecord> = records.to_vec();
-    sorted.sort_by(|a, b| key(a).cmp(&key(b)));
+    sorted.sort_by(|a, b| record_key(a).cmp(&record_key(b)));
     let mut unique: Vec<&DayRecord> = Vec::with_capacity(sorted.len());
     for r in sorted {
         match unique.last_mut() {
-            Some(last) if key(last) == key(r) => *last = r,
+            Some(last) if record_key(last) == record_key(r) => *last = r,
             _ => unique.push(r),
         }
     }

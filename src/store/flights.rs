@@ -225,37 +225,27 @@ impl Store {
         .await?;
         super::sources::insert(&mut tx, row_id, sources).await?;
         if let Some(earlier) = supersedes {
-            let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-                "select f.id, {} as withdrawn,
-                   (select w.superseded_by from flight_withdrawals w where w.flight = f.id
-                    order by w.id desc limit 1) as superseded_by
-                 from flights f where f.installation = ? and f.flight_id = ?",
-                super::withdrawals::WITHDRAWN
-            )))
-            .bind(flight.installation)
-            .bind(earlier.flight_id)
-            .fetch_optional(&mut *tx)
-            .await?;
-            let Some(row) = row else {
+            use super::withdrawals::{record, standing};
+            let Some(old) = standing(&mut tx, flight.installation, earlier.flight_id).await? else {
                 return Ok(IngestOutcome::UnknownSuperseded);
             };
-            if row.try_get::<bool, _>("withdrawn")? {
+            if old.withdrawn {
                 return Ok(IngestOutcome::SupersededWithdrawn {
-                    superseded_by: row.try_get("superseded_by")?,
+                    superseded_by: old.superseded_by,
                 });
             }
-            sqlx::query(
-                "insert into flight_withdrawals (flight, withdrawn, reason, superseded_by, actor)
-                 values (?, 1, ?, ?, ?)",
-            )
-            .bind(row.try_get::<i64, _>("id")?)
-            .bind(format!(
+            let reason = format!(
                 "superseded by flight {} (a corrected document posted with supersedes)",
                 flight.flight_id
-            ))
-            .bind(flight.flight_id)
-            .bind(earlier.actor)
-            .execute(&mut *tx)
+            );
+            record(
+                &mut tx,
+                old.flight,
+                true,
+                &reason,
+                Some(flight.flight_id),
+                earlier.actor,
+            )
             .await?;
         }
         let job = insert_job(&mut tx, row_id, max_attempts, None).await?;

@@ -60,6 +60,61 @@ fn decode(r: &sqlx::sqlite::SqliteRow) -> Result<Withdrawal, StoreError> {
     })
 }
 
+/// A flight's row id, whether it is withdrawn now and, if so, its successor.
+pub(super) struct Standing {
+    pub flight: i64,
+    pub withdrawn: bool,
+    pub superseded_by: Option<String>,
+}
+
+/// The standing of `flight_id` of `installation`; `None` where there is no such flight.
+pub(super) async fn standing(
+    tx: &mut sqlx::SqliteConnection,
+    installation: &str,
+    flight_id: &str,
+) -> Result<Option<Standing>, StoreError> {
+    let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+        "select f.id, {WITHDRAWN} as withdrawn,
+           (select w.superseded_by from flight_withdrawals w where w.flight = f.id
+            order by w.id desc limit 1) as superseded_by
+         from flights f where f.installation = ? and f.flight_id = ?"
+    )))
+    .bind(installation)
+    .bind(flight_id)
+    .fetch_optional(&mut *tx)
+    .await?;
+    row.map(|r| {
+        Ok(Standing {
+            flight: r.try_get("id")?,
+            withdrawn: r.try_get("withdrawn")?,
+            superseded_by: r.try_get("superseded_by")?,
+        })
+    })
+    .transpose()
+}
+
+/// Appends one withdrawal (or restoration) row to the flight's history; its time.
+pub(super) async fn record(
+    tx: &mut sqlx::SqliteConnection,
+    flight: i64,
+    withdrawn: bool,
+    reason: &str,
+    superseded_by: Option<&str>,
+    actor: &str,
+) -> Result<String, StoreError> {
+    Ok(sqlx::query_scalar(
+        "insert into flight_withdrawals (flight, withdrawn, reason, superseded_by, actor)
+         values (?, ?, ?, ?, ?) returning at",
+    )
+    .bind(flight)
+    .bind(withdrawn)
+    .bind(reason)
+    .bind(superseded_by)
+    .bind(actor)
+    .fetch_one(&mut *tx)
+    .await?)
+}
+
 impl Store {
     /// Withdraws or restores a flight in one `BEGIN IMMEDIATE` transaction.
     pub async fn set_withdrawn(
@@ -68,18 +123,12 @@ impl Store {
     ) -> Result<WithdrawalOutcome, StoreError> {
         let Backend::Sqlite(pool) = &self.backend;
         let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "select f.id, {WITHDRAWN} as withdrawn from flights f
-             where f.installation = ? and f.flight_id = ?"
-        )))
-        .bind(request.installation)
-        .bind(request.flight_id)
-        .fetch_optional(&mut *tx)
-        .await?;
-        let Some(row) = row else {
+        let Some(Standing {
+            flight, withdrawn, ..
+        }) = standing(&mut tx, request.installation, request.flight_id).await?
+        else {
             return Ok(WithdrawalOutcome::UnknownFlight);
         };
-        let (flight, withdrawn): (i64, bool) = (row.try_get("id")?, row.try_get("withdrawn")?);
         if withdrawn == request.withdrawn {
             return Ok(WithdrawalOutcome::Unchanged);
         }
@@ -96,16 +145,14 @@ impl Store {
                 return Ok(WithdrawalOutcome::UnknownSuccessor);
             }
         }
-        let at: String = sqlx::query_scalar(
-            "insert into flight_withdrawals (flight, withdrawn, reason, superseded_by, actor)
-             values (?, ?, ?, ?, ?) returning at",
+        let at = record(
+            &mut tx,
+            flight,
+            request.withdrawn,
+            request.reason,
+            request.superseded_by,
+            request.actor,
         )
-        .bind(flight)
-        .bind(request.withdrawn)
-        .bind(request.reason)
-        .bind(request.superseded_by)
-        .bind(request.actor)
-        .fetch_one(&mut *tx)
         .await?;
         tx.commit().await?;
         Ok(WithdrawalOutcome::Done(Withdrawal {
