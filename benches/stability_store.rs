@@ -27,7 +27,7 @@ use dgcal::monitoring::{ForecastRefresher, load};
 use dgcal::queue::runner::run_engine;
 use dgcal::settings::{Settings, sha256_hex};
 use dgcal::simulate::{PaperOptions, paper_days};
-use dgcal::stability::{Event, EventKind, series};
+use dgcal::stability::{Event, EventKind, RowRange, SeriesParameter};
 use dgcal::store::{IngestOutcome, NewFlight, ResultColumns, Store};
 
 const INSTALLATION: &str = "bench-rmk-top30";
@@ -215,12 +215,15 @@ fn bench(c: &mut Criterion) {
                 .await
                 .expect("read")
                 .expect("installation");
-            let report = inputs.report(&inputs.options(None, None, None));
+            let options = inputs.options(None, None, None);
             match series_of {
-                None => serde_json::to_vec(black_box(&report)),
-                Some(parameter) => {
-                    serde_json::to_vec(&series(&report, parameter).expect("parameter"))
-                }
+                None => serde_json::to_vec(black_box(&inputs.report(&options))),
+                // What the server does without the report: the series from the analysis.
+                Some(parameter) => serde_json::to_vec(&inputs.series(
+                    &options,
+                    SeriesParameter::parse(parameter).expect("parameter"),
+                    RowRange::default(),
+                )),
             }
             .map(|v| v.len())
         })

@@ -4,8 +4,9 @@
 
 use chrono::{Days, NaiveDate};
 use dgcal::stability::{
-    AcceptanceSettings, AcceptanceThresholds, DayRecord, DisplayUnit, FlagKind, Sigma0Check,
-    StabilityOptions, StabilityReport, analyse, render_csv, series,
+    AcceptanceSettings, AcceptanceThresholds, DayRecord, DisplayUnit, FlagKind, RowRange,
+    SERIES_PARAMETERS, SeriesParameter, Sigma0Check, StabilityOptions, StabilityReport,
+    TestedValue, analyse, render_csv, series, series_between, series_of,
 };
 
 const GON: f64 = std::f64::consts::PI / 200.0;
@@ -328,4 +329,48 @@ fn every_output_carries_the_display_unit() {
         "{kappa}"
     );
     assert!(render_csv(&mgon).starts_with("day,flights,segment,omega_mgon,"));
+}
+
+/// The series a dashboard asks for without a cached report (`series_of`, no report built) are
+/// the report's series row for row, for every parameter, unit, row range and flagged day.
+#[test]
+fn series_straight_from_the_analysis_match_the_reports() {
+    let mut days = days(40);
+    // Figures of every kind, flags (a gross σ0, a κ outlier) and offsets on some days.
+    for (k, day) in days.iter_mut().enumerate() {
+        day.check_rms_dg_m = Some([0.05, 0.06, 0.1 + 0.001 * k as f64]);
+        day.check_rms_integrated_m = (k % 3 == 0).then_some([0.03, 0.04, 0.07]);
+        for (axis, offset) in day.position_offset.iter_mut().enumerate() {
+            *offset = ((k + axis) % 2 == 0).then_some(TestedValue {
+                value: 0.05 + 0.01 * (k % 5) as f64,
+                sigma: 0.01,
+                significant: k % 4 == axis,
+            });
+        }
+    }
+    days[7].sigma0 = Some(sigma0(2.4, false));
+    days[12].boresight_rad[2] += 0.05 * GON;
+    for unit in [DisplayUnit::Gon, DisplayUnit::Arcsec, DisplayUnit::Rad] {
+        let options = StabilityOptions {
+            angle_unit: unit,
+            window_days: 10,
+            ..Default::default()
+        };
+        let r = report(&days, &options);
+        assert!(r.days.iter().any(|d| !d.flags.is_empty()));
+        let from = NaiveDate::from_ymd_opt(2026, 11, 5);
+        let to = NaiveDate::from_ymd_opt(2026, 11, 30);
+        for parameter in SERIES_PARAMETERS {
+            let parsed = SeriesParameter::parse(parameter).unwrap();
+            for rows in [RowRange::default(), RowRange { from, to }] {
+                let direct = series_of(&days, &[], &[], &options, parsed, rows);
+                let of_report = series_between(&r, parsed, rows);
+                assert_eq!(direct, of_report, "{parameter} in {unit:?}, rows {rows:?}");
+            }
+            let all = series(&r, parameter).unwrap();
+            assert!(!all.is_empty(), "{parameter}: no rows");
+            let dates: Vec<&str> = all.iter().map(|row| &row.day[..10]).collect();
+            assert!(dates.windows(2).all(|w| w[0] < w[1]), "{parameter} sorted");
+        }
+    }
 }

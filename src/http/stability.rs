@@ -27,8 +27,8 @@ use crate::flight::{AngleUnit, DAY_RULE, SAFE_ID_RULE, parse_day, safe_id};
 use crate::monitoring::{self, Inputs, ReportQuery};
 use crate::settings::Scope;
 use crate::stability::{
-    DayRecord, Event, EventKind, RecommendationEntry, Review, StabilityOptions, StabilityReport,
-    analyse, recommendation_history, recommended_on, render_csv, series,
+    DayRecord, Event, EventKind, RecommendationEntry, Review, RowRange, SeriesParameter,
+    StabilityReport, recommendation_history, recommended_on, render_csv,
 };
 use crate::store::stability::{IssuedRecommendation, StoredEvent};
 use crate::telemetry::spawn_blocking_in_span;
@@ -412,12 +412,8 @@ fn wants_csv(headers: &HeaderMap) -> bool {
         .is_some_and(|v| v.contains("text/csv"))
 }
 
-/// The report for the query, from the cache while nothing changed.
-async fn report_for(
-    state: &AppState,
-    installation: &str,
-    query: &HashMap<String, String>,
-) -> Result<Arc<StabilityReport>, ApiError> {
+/// The report query of a request: its range and rolling window.
+fn report_query(query: &HashMap<String, String>) -> Result<ReportQuery, ApiError> {
     let (from, to) = range(query)?;
     let window = query
         .get("window_days")
@@ -432,11 +428,20 @@ async fn report_for(
                 })
         })
         .transpose()?;
-    let query = ReportQuery {
+    Ok(ReportQuery {
         from,
         to,
         window_days: window,
-    };
+    })
+}
+
+/// The report for the query, from the cache while nothing changed.
+async fn report_for(
+    state: &AppState,
+    installation: &str,
+    query: &HashMap<String, String>,
+) -> Result<Arc<StabilityReport>, ApiError> {
+    let query = report_query(query)?;
     state
         .reports
         .report(&state.store, installation, &state.defaults, query)
@@ -486,25 +491,29 @@ pub async fn get_series(
 ) -> Result<Response, ApiError> {
     let Query(query) = query.map_err(|e| ApiError::Unparseable(e.body_text()))?;
     check_query(&query, &["parameter", "from", "to", "window_days"])?;
-    let parameter = query.get("parameter").map(String::as_str).unwrap_or("");
     // Refuse an unknown name before any work.
-    let empty = analyse(&[], &[], &[], &StabilityOptions::default());
-    series(&empty, parameter).map_err(|e| ApiError::Unparseable(e.to_string()))?;
+    let parameter = SeriesParameter::parse(query.get("parameter").map_or("", String::as_str))
+        .map_err(|e| ApiError::Unparseable(e.to_string()))?;
     // Flags and rolling statistics are judged over all days, so that zooming a dashboard
     // does not change them; `from`/`to` only select the rows.
     let (from, to) = range(&query)?;
-    let mut all = query.clone();
-    all.remove("from");
-    all.remove("to");
-    let report = report_for(&state, &installation, &all).await?;
-    let rows = series(&report, parameter)
-        .map_err(|e| ApiError::Unparseable(e.to_string()))?
-        .into_iter()
-        .filter(|row| {
-            let day = row.day.get(..10).and_then(|d| d.parse::<NaiveDate>().ok());
-            day.is_some_and(|d| from.is_none_or(|f| d >= f) && to.is_none_or(|t| d <= t))
-        })
-        .collect::<Vec<_>>();
+    let all = ReportQuery {
+        from: None,
+        to: None,
+        ..report_query(&query)?
+    };
+    let rows = state
+        .reports
+        .series(
+            &state.store,
+            &installation,
+            &state.defaults,
+            all,
+            parameter,
+            RowRange { from, to },
+        )
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no installation {installation:?}")))?;
     Ok(Json(rows).into_response())
 }
 

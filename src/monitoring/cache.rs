@@ -10,7 +10,7 @@ use chrono::NaiveDate;
 
 use super::{Inputs, load};
 use crate::flight::FlightDefaults;
-use crate::stability::StabilityReport;
+use crate::stability::{RowRange, SeriesParameter, SeriesRow, StabilityReport, series_between};
 use crate::store::{Store, StoreError};
 use crate::telemetry::spawn_blocking_in_span;
 
@@ -139,6 +139,41 @@ impl ReportCache {
             entry.reports.push((query, report.clone()));
         }
         Ok(Some(report))
+    }
+
+    /// One series of the report for `query`: from that report where it is held, else straight
+    /// from the analysis (nothing cached: building the whole report would cost more than the
+    /// series, and the report's own request caches it).
+    pub async fn series(
+        &self,
+        store: &Store,
+        installation: &str,
+        defaults: &FlightDefaults,
+        query: ReportQuery,
+        parameter: SeriesParameter,
+        rows: RowRange,
+    ) -> Result<Option<Vec<SeriesRow>>, StoreError> {
+        let Some((version, inputs)) = self.inputs(store, installation, defaults).await? else {
+            return Ok(None);
+        };
+        let held = self
+            .lock()
+            .by_installation
+            .get(installation)
+            .filter(|entry| entry.version == version)
+            .and_then(|entry| entry.reports.iter().find(|(q, _)| *q == query))
+            .map(|(_, report)| report.clone());
+        let rows = spawn_blocking_in_span(move || match held {
+            Some(report) => series_between(&report, parameter, rows),
+            None => inputs.series(
+                &inputs.options(query.from, query.to, query.window_days),
+                parameter,
+                rows,
+            ),
+        })
+        .await
+        .map_err(|e| StoreError::Constraint(format!("stability analysis: {e}")))?;
+        Ok(Some(rows))
     }
 
     /// Whether a report for `query` of this version is held.

@@ -22,8 +22,8 @@ pub use forecast::{ChangeGuard, FORECAST_TOLERANCE_RAD, ForecastRefresher, Refre
 
 use crate::flight::FlightDefaults;
 use crate::stability::{
-    AcceptanceThresholds, DayRecord, DisplayUnit, Event, Review, StabilityOptions, StabilityReport,
-    analyse,
+    AcceptanceThresholds, DayRecord, DisplayUnit, Event, Review, RowRange, SeriesParameter,
+    SeriesRow, StabilityOptions, StabilityReport, analyse, series_of,
 };
 use crate::store::{Store, StoreError};
 
@@ -100,6 +100,23 @@ impl Inputs {
     /// The report with `options`, the cached forecasts as they stand.
     pub fn report(&self, options: &StabilityOptions) -> StabilityReport {
         analyse(&self.records, &self.reviews, &self.events, options)
+    }
+
+    /// One series with `options` (see [`series_of`]), without building the report.
+    pub fn series(
+        &self,
+        options: &StabilityOptions,
+        parameter: SeriesParameter,
+        rows: RowRange,
+    ) -> Vec<SeriesRow> {
+        series_of(
+            &self.records,
+            &self.reviews,
+            &self.events,
+            options,
+            parameter,
+            rows,
+        )
     }
 }
 

@@ -10,6 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::combine::CombinedDay;
+use super::explanation::Explanation;
 use super::flags::{ANGLES, Flag, FlagKind, fmt_angle};
 use super::units::DisplayUnit;
 
@@ -56,16 +57,20 @@ pub(crate) fn threshold_flag(
     limit: f64,
     unit: Option<&'static str>,
 ) -> Flag {
-    let show = |v: f64| match unit {
+    let show = move |v: f64| match unit {
         Some(u) => format!("{} {u}", tidy_number(v)),
         None => tidy_number(v),
     };
-    let message = format!(
-        "{what} is {}, beyond the installation's acceptance threshold {} by {}.",
-        show(value),
-        show(limit),
-        show(value - limit)
-    );
+    let what = what.to_string();
+    let message = Explanation::new(move |f| {
+        write!(
+            f,
+            "{what} is {}, beyond the installation's acceptance threshold {} by {}.",
+            show(value),
+            show(limit),
+            show(value - limit)
+        )
+    });
     let mut flag = Flag::new(
         FlagKind::AcceptanceThreshold,
         parameter,
@@ -108,10 +113,9 @@ pub(crate) fn boresight_flag(
         unit.from_rad(limit),
         Some(unit.name()),
     );
-    flag.message.push_str(&format!(
-        " (Δ = {}.)",
-        fmt_angle(deviation, unit).trim_end()
-    ));
+    flag.message = flag
+        .message
+        .then(move |f| write!(f, " (Δ = {}.)", fmt_angle(deviation, unit).trim_end()));
     Some(flag)
 }
 

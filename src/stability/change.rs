@@ -20,6 +20,7 @@ use serde::Serialize;
 
 use super::acceptance;
 use super::combine::CombinedDay;
+use super::explanation::Explanation;
 use super::flags::{ANGLES, Flag, FlagKind, fmt_angle};
 use super::options::StabilityOptions;
 use super::statistics::{Distribution, Moments3, moving_range_scale, quantile};
@@ -197,14 +198,20 @@ fn change_flag(
         parameter: "boresight".to_string(),
         statistic: t,
         threshold,
-        message: format!(
-            "The boresight differs from the calibration of the {n} accepted earlier days by \
-             Δω {}, Δφ {}, Δκ {}: χ² = {t:.1} > {threshold:.1} (3 degrees of freedom, all three \
-             angles together). Has the sensor been moved?",
-            fmt_angle(d[0], unit),
-            fmt_angle(d[1], unit),
-            fmt_angle(d[2], unit)
-        ),
+        message: {
+            let d = [d[0], d[1], d[2]];
+            Explanation::new(move |f| {
+                write!(
+                    f,
+                    "The boresight differs from the calibration of the {n} accepted earlier days \
+                     by Δω {}, Δφ {}, Δκ {}: χ² = {t:.1} > {threshold:.1} (3 degrees of freedom, \
+                     all three angles together). Has the sensor been moved?",
+                    fmt_angle(d[0], unit),
+                    fmt_angle(d[1], unit),
+                    fmt_angle(d[2], unit)
+                )
+            })
+        },
     }
 }
 
@@ -217,12 +224,17 @@ fn cusum_flag(axis: usize, sum: f64, up: bool, options: &StabilityOptions) -> Fl
         parameter: format!("boresight.{}", ANGLES[axis]),
         statistic: sum,
         threshold: options.cusum_h,
-        message: format!(
-            "Boresight {} has moved {} the accepted calibration over recent days (CUSUM {sum:.1} \
-             > {:.1}): a step or a slow drift.",
-            ANGLES[axis],
-            if up { "above" } else { "below" },
-            options.cusum_h
-        ),
+        message: {
+            let h = options.cusum_h;
+            Explanation::new(move |f| {
+                write!(
+                    f,
+                    "Boresight {} has moved {} the accepted calibration over recent days (CUSUM \
+                     {sum:.1} > {h:.1}): a step or a slow drift.",
+                    ANGLES[axis],
+                    if up { "above" } else { "below" },
+                )
+            })
+        },
     }
 }

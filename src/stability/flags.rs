@@ -10,6 +10,7 @@ use serde::Serialize;
 use super::acceptance;
 use super::combine::{CombinedDay, FlightStrips};
 use super::day::canonical_parameter;
+use super::explanation::Explanation;
 use super::options::StabilityOptions;
 use super::statistics::{Distribution, median, normal_quantile, quantile, robust_scale};
 use super::units::DisplayUnit;
@@ -74,7 +75,7 @@ pub struct Flag {
     pub parameter: String,
     pub statistic: f64,
     pub threshold: f64,
-    pub message: String,
+    pub message: Explanation,
     /// The flag keeps the day out of the recommendation unless a reviewer accepts it; a flag
     /// that does not is a warning.
     pub excludes: bool,
@@ -93,7 +94,7 @@ impl Flag {
         parameter: impl Into<String>,
         statistic: f64,
         threshold: f64,
-        message: String,
+        message: Explanation,
     ) -> Self {
         Self {
             kind,
@@ -156,11 +157,17 @@ pub(crate) fn static_flags(
                 parameter: name.clone(),
                 statistic: rho.abs(),
                 threshold: options.correlation_limit,
-                message: format!(
-                    "{name} correlates with {partner} at ρ = {rho:.3} (limit {:.2}): not resolvable \
-                     on this day, so it is kept out of the long-term statistics.",
-                    options.correlation_limit
-                ),
+                message: {
+                    let (name, limit) = (name.clone(), options.correlation_limit);
+                    Explanation::new(move |f| {
+                        write!(
+                            f,
+                            "{name} correlates with {partner} at ρ = {rho:.3} (limit {limit:.2}): \
+                             not resolvable on this day, so it is kept out of the long-term \
+                             statistics."
+                        )
+                    })
+                },
             });
         }
     }
@@ -233,17 +240,19 @@ fn gnss_ins_quality(days: &[CombinedDay], options: &StabilityOptions, flags: &mu
             } else {
                 format!("eo_std_position.{}", AXES[axis])
             };
-            let show = |v: f64| {
+            let show = move |v: f64| {
                 if attitude {
                     fmt_angle(v, unit)
                 } else {
                     format!("{v:.3} m")
                 }
             };
-            let what = if attitude {
-                format!("attitude {}", ANGLE_SYMBOLS[axis])
-            } else {
-                format!("position {}", AXES[axis].to_uppercase())
+            let what = move || {
+                if attitude {
+                    format!("attitude {}", ANGLE_SYMBOLS[axis])
+                } else {
+                    format!("position {}", AXES[axis].to_uppercase())
+                }
             };
             // Like with like: a day's STDs against the days whose EO differences were taken
             // against the same reference adjustment (with or without self-calibration, or
@@ -282,13 +291,17 @@ fn gnss_ins_quality(days: &[CombinedDay], options: &StabilityOptions, flags: &mu
                             parameter: parameter.clone(),
                             statistic: ratio,
                             threshold,
-                            message: format!(
-                                "GNSS/INS {what}: the STD of the EO differences is {}, {ratio:.1} × \
-                                 the median day's {} (limit {threshold:.1} ×); this day's GNSS/INS \
-                                 is worse than usual and its boresight less reliable.",
-                                show(s),
-                                show(med)
-                            ),
+                            message: Explanation::new(move |f| {
+                                write!(
+                                    f,
+                                    "GNSS/INS {}: the STD of the EO differences is {}, {ratio:.1} \
+                                     × the median day's {} (limit {threshold:.1} ×); this day's \
+                                     GNSS/INS is worse than usual and its boresight less reliable.",
+                                    what(),
+                                    show(s),
+                                    show(med)
+                                )
+                            }),
                         });
                     }
                 }
@@ -314,13 +327,20 @@ fn gnss_ins_quality(days: &[CombinedDay], options: &StabilityOptions, flags: &mu
                             parameter: parameter.clone(),
                             statistic,
                             threshold,
-                            message: format!(
-                                "GNSS/INS {what}: the STD of the EO differences, {}, exceeds the a \
-                                 priori {} (χ² = {statistic:.1} > {threshold:.1} with {dof} degrees \
-                                 of freedom).",
-                                show(s),
-                                show(prior[axis])
-                            ),
+                            message: {
+                                let prior = prior[axis];
+                                Explanation::new(move |f| {
+                                    write!(
+                                        f,
+                                        "GNSS/INS {}: the STD of the EO differences, {}, exceeds \
+                                         the a priori {} (χ² = {statistic:.1} > {threshold:.1} \
+                                         with {dof} degrees of freedom).",
+                                        what(),
+                                        show(s),
+                                        show(prior)
+                                    )
+                                })
+                            },
                         });
                     }
                 }
@@ -385,14 +405,19 @@ fn heading_offset_jump(day: &CombinedDay, options: &StabilityOptions, out: &mut 
         parameter: "attitude_offsets.w0".to_string(),
         statistic,
         threshold,
-        message: format!(
-            "The GNSS/INS heading κ jumps by {} between strip {} and strip {} (|w0|/σ = \
-             {statistic:.1} > {threshold:.2}); typical of a gyro scale-factor error between \
-             opposite flight directions.",
-            fmt_angle(hi.w0_rad - lo.w0_rad, options.angle_unit),
-            hi.strip,
-            lo.strip
-        ),
+        message: {
+            let (jump, unit) = (hi.w0_rad - lo.w0_rad, options.angle_unit);
+            let (hi, lo) = (hi.strip.clone(), lo.strip.clone());
+            Explanation::new(move |f| {
+                write!(
+                    f,
+                    "The GNSS/INS heading κ jumps by {} between strip {hi} and strip {lo} \
+                     (|w0|/σ = {statistic:.1} > {threshold:.2}); typical of a gyro scale-factor \
+                     error between opposite flight directions.",
+                    fmt_angle(jump, unit),
+                )
+            })
+        },
     });
 }
 
@@ -463,10 +488,9 @@ fn strip_mean_jump(
             "a strip-dependent GNSS/INS attitude error",
         )
     };
-    let flight_name = flight
-        .flight
-        .as_ref()
-        .map_or(String::new(), |f| format!(" of flight {f}"));
+    let flight_name = flight.flight.clone();
+    let difference = hi.mean_rad[axis] - lo.mean_rad[axis];
+    let (hi, lo) = (hi.strip.clone(), lo.strip.clone());
     Some(Flag {
         kind: FlagKind::StripAttitudeJump,
         excludes: FlagKind::StripAttitudeJump.excludes(),
@@ -475,18 +499,24 @@ fn strip_mean_jump(
         parameter: format!("eo_strip_attitude.{}", ANGLES[axis]),
         statistic,
         threshold,
-        message: format!(
-            "The GNSS/INS {what} differs by {} between strip {} and strip {}{flight_name} (strip \
-             means of GNSS/INS minus control-only {}; F = {statistic:.1} > {threshold:.1} against \
-             the within-strip scatter {} over {total} exposures): {cause}, so this day's \
-             boresight {} is not trustworthy.",
-            fmt_angle(hi.mean_rad[axis] - lo.mean_rad[axis], unit),
-            hi.strip,
-            lo.strip,
-            ANGLE_SYMBOLS[axis],
-            fmt_angle(pooled, unit),
-            ANGLE_SYMBOLS[axis],
-        ),
+        message: Explanation::new(move |f| {
+            let symbol = ANGLE_SYMBOLS[axis];
+            write!(
+                f,
+                "The GNSS/INS {what} differs by {} between strip {hi} and strip {lo}",
+                fmt_angle(difference, unit)
+            )?;
+            if let Some(name) = &flight_name {
+                write!(f, " of flight {name}")?;
+            }
+            write!(
+                f,
+                " (strip means of GNSS/INS minus control-only {symbol}; F = {statistic:.1} > \
+                 {threshold:.1} against the within-strip scatter {} over {total} exposures): \
+                 {cause}, so this day's boresight {symbol} is not trustworthy.",
+                fmt_angle(pooled, unit),
+            )
+        }),
     })
 }
 
@@ -503,12 +533,15 @@ fn sigma0_test(day: &CombinedDay, out: &mut Vec<Flag>) {
         parameter: "sigma0".to_string(),
         statistic: check.statistic,
         threshold: check.threshold,
-        message: format!(
-            "σ0 = {:.3} fails the global test (r·σ0² = {:.1} beyond {:.1}): the a priori sigmas \
-             do not fit this day's observations. A warning only: the boresight σ is scaled by σ0, \
-             and only σ0 beyond the acceptance threshold excludes the day.",
-            check.sigma0, check.statistic, check.threshold
-        ),
+        message: Explanation::new(move |f| {
+            write!(
+                f,
+                "σ0 = {:.3} fails the global test (r·σ0² = {:.1} beyond {:.1}): the a priori \
+                 sigmas do not fit this day's observations. A warning only: the boresight σ is \
+                 scaled by σ0, and only σ0 beyond the acceptance threshold excludes the day.",
+                check.sigma0, check.statistic, check.threshold
+            )
+        }),
     });
 }
 
@@ -552,14 +585,18 @@ fn boresight_outliers(
                     parameter: format!("boresight.{}", ANGLES[axis]),
                     statistic,
                     threshold,
-                    message: format!(
-                        "Boresight Δ{} is {} from the long-term median {}, {statistic:.1} times \
-                         its combined σ and between-day scatter ({}); limit {threshold:.2}.",
-                        ANGLE_SYMBOLS[axis],
-                        fmt_angle(deviation, unit),
-                        fmt_angle(centre, unit),
-                        fmt_angle(denominator, unit)
-                    ),
+                    message: Explanation::new(move |f| {
+                        write!(
+                            f,
+                            "Boresight Δ{} is {} from the long-term median {}, {statistic:.1} \
+                             times its combined σ and between-day scatter ({}); limit \
+                             {threshold:.2}.",
+                            ANGLE_SYMBOLS[axis],
+                            fmt_angle(deviation, unit),
+                            fmt_angle(centre, unit),
+                            fmt_angle(denominator, unit)
+                        )
+                    }),
                 });
             }
         }
@@ -612,12 +649,15 @@ fn position_offsets(
                     parameter: parameter.clone(),
                     statistic,
                     threshold,
-                    message: format!(
-                        "Position offset {name} = {:.3} m ± {:.3} m is significant and unlike the \
-                         other days (median {centre:.3} m, {statistic:.1} × the combined scatter \
-                         {denominator:.3} m; limit {threshold:.2}).",
-                        offset.value, offset.sigma
-                    ),
+                    message: Explanation::new(move |f| {
+                        write!(
+                            f,
+                            "Position offset {name} = {:.3} m ± {:.3} m is significant and unlike \
+                             the other days (median {centre:.3} m, {statistic:.1} × the combined \
+                             scatter {denominator:.3} m; limit {threshold:.2}).",
+                            offset.value, offset.sigma
+                        )
+                    }),
                 });
             }
         }

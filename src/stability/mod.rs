@@ -46,6 +46,7 @@ mod change;
 mod combine;
 mod csv;
 mod day;
+mod explanation;
 mod flags;
 mod options;
 mod recommend;
@@ -67,6 +68,7 @@ pub use day::{
     Correlation, DayRecord, Event, EventKind, Review, Sigma0Check, StripAttitudeDifference,
     StripOffset, TestedValue, canonical_parameter,
 };
+pub use explanation::Explanation;
 pub use flags::{Flag, FlagKind};
 pub use options::StabilityOptions;
 pub use recommend::{RecommendationEntry, recommended_on};
@@ -75,7 +77,9 @@ pub use report::{
     Recommended, ReportDay, ReviewReport, RollingRow, SegmentReport, StabilityReport, Summary,
     SummaryStats, TestSettings,
 };
-pub use series::{SERIES_PARAMETERS, SeriesError, SeriesRow, series};
+pub use series::{
+    RowRange, SERIES_PARAMETERS, SeriesError, SeriesParameter, SeriesRow, series, series_between,
+};
 pub use units::DisplayUnit;
 
 use combine::{CombinedDay, combine_days};
@@ -145,15 +149,19 @@ pub fn recommendation_history(
     recommend::history(&analysis.judged(), options.angle_unit)
 }
 
-/// The report's series of one parameter, straight from the records.
+/// The series of one parameter straight from the records, without building the report: the
+/// same rows as [`series`] of [`analyse`] with the same options (the analysis judges the days in
+/// `options.from`/`to` as `analyse` does; `rows` only selects the rows returned).
 pub fn series_of(
     days: &[DayRecord],
     reviews: &[Review],
     events: &[Event],
     options: &StabilityOptions,
-    parameter: &str,
-) -> Result<Vec<SeriesRow>, SeriesError> {
-    series(&analyse(days, reviews, events, options), parameter)
+    parameter: SeriesParameter,
+    rows: RowRange,
+) -> Vec<SeriesRow> {
+    let analysis = Analysis::run(days, reviews, events, options);
+    analysis.series(parameter, rows, options.angle_unit, options.window_days)
 }
 
 /// The analysed days in radians, before conversion to the report.

@@ -107,7 +107,7 @@ pub fn render(result: &AdjustmentResult, unit: DisplayUnit, day: Option<&ReportD
                         } else {
                             "warning".into()
                         },
-                        esc(&f.message),
+                        esc(&f.message.to_string()),
                     ]
                 })
                 .collect();

@@ -202,7 +202,7 @@ pub fn render(
                     format!(
                         "<span class=\"{}\" title=\"{}\">{}: {}</span>",
                         if f.excludes { "warn" } else { "muted" },
-                        esc(&f.message),
+                        esc(&f.message.to_string()),
                         esc(f.kind.as_str()),
                         esc(&f.parameter)
                     )
