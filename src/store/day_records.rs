@@ -55,16 +55,68 @@ fn decode(bytes: &[u8]) -> Result<DayRecord, StoreError> {
     postcard::from_bytes(bytes).map_err(|e| StoreError::corrupt("day record", e))
 }
 
+/// `records` sorted by their flights' row ids (`flights`, comma-separated in the same order);
+/// stable, and one pass where they already are, as SQLite returns them by index.
+fn in_flight_order(records: Vec<DayRecord>, flights: &str) -> Result<Vec<DayRecord>, StoreError> {
+    let ids: Vec<i64> = flights
+        .split(',')
+        .filter(|id| !id.is_empty())
+        .map(str::parse)
+        .collect::<Result<_, _>>()
+        .map_err(|e| StoreError::corrupt("day record flight", e))?;
+    if ids.len() != records.len() {
+        return Err(StoreError::corrupt(
+            "day record flight",
+            format!("{} flights for {} records", ids.len(), records.len()),
+        ));
+    }
+    if ids.is_sorted() {
+        return Ok(records);
+    }
+    let mut keyed: Vec<(i64, DayRecord)> = ids.into_iter().zip(records).collect();
+    keyed.sort_by_key(|(id, _)| *id);
+    Ok(keyed.into_iter().map(|(_, r)| r).collect())
+}
+
+/// `count` records written back to back; anything short of or beyond them is corruption.
+fn decode_concatenated(mut bytes: &[u8], count: i64) -> Result<Vec<DayRecord>, StoreError> {
+    let mut records = Vec::with_capacity(usize::try_from(count).unwrap_or_default());
+    for _ in 0..count {
+        let (record, rest) =
+            postcard::take_from_bytes(bytes).map_err(|e| StoreError::corrupt("day record", e))?;
+        records.push(record);
+        bytes = rest;
+    }
+    if !bytes.is_empty() {
+        return Err(StoreError::corrupt(
+            "day record",
+            format!("{} bytes after the last of {count} records", bytes.len()),
+        ));
+    }
+    Ok(records)
+}
+
 impl Store {
     /// The records of the latest result of every flight of the installation that has a
     /// boresight to monitor, in ingestion order: the report's read.
     pub async fn day_records(&self, installation: &str) -> Result<Vec<DayRecord>, StoreError> {
-        Ok(self
-            .day_record_rows(installation)
-            .await?
-            .into_iter()
-            .map(|row| row.record)
-            .collect())
+        let Backend::Sqlite(pool) = &self.backend;
+        // One row holding every record back to back: ten years are one row through sqlx's
+        // worker instead of 3650, each with its own channel message and value copies. Both
+        // aggregates see the rows in the same order, so the flight ids put the records in
+        // ingestion order (an ORDER BY inside the aggregate would sort through a temporary
+        // b-tree). postcard knows where a record ends, so no separator is needed.
+        let (count, bytes, flights): (i64, Option<Vec<u8>>, Option<String>) = sqlx::query_as(
+            "select count(*), cast(group_concat(record, x'') as blob), group_concat(flight)
+             from current_day_records
+             where installation = ? and withdrawn = 0 and record is not null and format = ?",
+        )
+        .bind(installation)
+        .bind(DAY_RECORD_FORMAT)
+        .fetch_one(pool)
+        .await?;
+        let records = decode_concatenated(bytes.as_deref().unwrap_or_default(), count)?;
+        in_flight_order(records, flights.as_deref().unwrap_or_default())
     }
 
     /// The same records with their result ids (the forecast refresher's read).
@@ -281,14 +333,25 @@ mod tests {
                 .unwrap();
             tx.commit().await.unwrap();
         };
+        // Both reads: with result ids (the refresher's) and in one row (the report's).
         let read = || async {
-            store
+            let rows: Vec<(i64, String)> = store
                 .day_record_rows("a")
                 .await
                 .unwrap()
                 .into_iter()
                 .map(|r| (r.result, r.record.flight_id.unwrap()))
-                .collect::<Vec<_>>()
+                .collect();
+            let records: Vec<String> = store
+                .day_records("a")
+                .await
+                .unwrap()
+                .into_iter()
+                .map(|r| r.flight_id.unwrap())
+                .collect();
+            let names: Vec<&String> = rows.iter().map(|(_, n)| n).collect();
+            assert_eq!(records.iter().collect::<Vec<_>>(), names);
+            rows
         };
         for (id, flight) in [(10, 1), (20, 2), (21, 2), (30, 3)] {
             result(id, flight).await;
@@ -345,6 +408,34 @@ mod tests {
         assert_eq!(store.backfill_day_records().await.unwrap(), 1);
         assert_eq!(read().await, expected(&[(10, "f1"), (30, "f3 again")]));
         assert!(store.day_record_rows("elsewhere").await.unwrap().is_empty());
+        assert!(store.day_records("elsewhere").await.unwrap().is_empty());
+    }
+
+    /// The one-row read: records back to back, put in flight order whatever order SQLite
+    /// aggregated them in; a count that does not match the bytes is corruption.
+    #[test]
+    fn concatenated_records_come_back_whole_and_in_flight_order() {
+        let base: DayRecord = serde_json::from_value(full_record()).unwrap();
+        let named = |tag: &str| DayRecord {
+            flight_id: Some(tag.to_string()),
+            ..base.clone()
+        };
+        let bytes: Vec<u8> = ["c", "a", "b"]
+            .iter()
+            .flat_map(|t| encode(&named(t)).unwrap())
+            .collect();
+        let records = decode_concatenated(&bytes, 3).unwrap();
+        let ordered = in_flight_order(records, "30,10,20").unwrap();
+        let tags: Vec<_> = ordered.iter().map(|r| r.flight_id.as_deref()).collect();
+        assert_eq!(tags, [Some("a"), Some("b"), Some("c")]);
+        assert!(decode_concatenated(&bytes, 2).is_err(), "bytes left over");
+        assert!(decode_concatenated(&bytes, 4).is_err(), "a record short");
+        assert!(decode_concatenated(&[], 0).unwrap().is_empty());
+        let two = decode_concatenated(&bytes, 3).unwrap();
+        assert!(
+            in_flight_order(two, "1,2").is_err(),
+            "ids and records disagree"
+        );
     }
 
     #[test]
