@@ -23,6 +23,7 @@ pub mod forward_intersection;
 mod frame_report;
 mod geometry;
 pub mod linear_solver;
+mod point_elimination;
 pub mod problem;
 mod reduced_factor;
 mod resection;
@@ -114,10 +115,17 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         Vec::new()
     };
 
-    let (q, stats) = match cached {
-        Some(c) => c,
-        None => cofactors_and_statistics(&problem, &solution.state, &solution)?,
-    };
+    // The statistics and the control-only adjustment behind the EO differences are
+    // independent: on both cores at once.
+    let boresight_rad = solution.state.boresight(&problem);
+    let (statistics, eo_differences) = rayon::join(
+        || match cached {
+            Some(c) => Ok(c),
+            None => cofactors_and_statistics(&problem, &solution.state, &solution),
+        },
+        || eo_differences::eo_differences(flight, &solution, &problem, boresight_rad),
+    );
+    let (q, stats) = statistics?;
     let redundancy = statistics::redundancy(&problem, &solution);
     if redundancy <= 0 {
         return Err(AdjustError::undetermined(
@@ -163,7 +171,6 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     };
     let calibration_correlation = summary::calibration_correlation(&view);
     warnings.extend(conditioning::near_singular(&calibration_correlation)?);
-    let boresight_rad = solution.state.boresight(&problem);
     let count = |g: ObservationGroup| stats.iter().filter(|s| s.group == g).count();
     let counts = ObservationCounts {
         image_points: problem.removed.iter().filter(|r| !**r).count(),
@@ -172,7 +179,6 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         control_points: count(ObservationGroup::Control),
         unknowns: solution.system.dimension() + 3 * solution.points.iter().flatten().count(),
     };
-    let eo_differences = eo_differences::eo_differences(flight, &solution, &problem, boresight_rad);
     if let (true, Some(reason)) = (
         eo_differences.reference.as_deref() == Some("control_only"),
         eo_differences.reason.as_ref(),

@@ -65,6 +65,75 @@ impl std::ops::Index<(usize, usize)> for CameraCofactors {
     }
 }
 
+impl CameraCofactors {
+    /// Q_cc over a point's columns into `out` (column-major, n × n): 6 per exposure of
+    /// `exposures` (columns 6e..6e+6), then the active globals `globals` (columns m6 + c).
+    ///
+    /// On the pattern, one block lookup per pair of the point's exposures instead of a search
+    /// per entry: every exposure that sees the point is covisible with every other.
+    pub fn gather(&self, m6: usize, exposures: &[usize], globals: &[usize], out: &mut Vec<f64>) {
+        let k6 = 6 * exposures.len();
+        let n = k6 + globals.len();
+        out.clear();
+        out.resize(n * n, 0.0);
+        let (blocks, values) = match self {
+            Self::Dense(m) => {
+                let column = |local: usize| {
+                    if local < k6 {
+                        6 * exposures[local / 6] + local % 6
+                    } else {
+                        m6 + globals[local - k6]
+                    }
+                };
+                for b in 0..n {
+                    for a in 0..n {
+                        out[b * n + a] = m[(column(a), column(b))];
+                    }
+                }
+                return;
+            }
+            Self::Pattern { blocks, values } => (blocks, values),
+        };
+        // Segments of the point's columns: (block, indices within the block, first local);
+        // the active globals are the pattern's last block.
+        let six = [0, 1, 2, 3, 4, 5];
+        let mut segments: Vec<(usize, &[usize], usize)> = exposures
+            .iter()
+            .enumerate()
+            .map(|(k, &e)| (e, &six[..], 6 * k))
+            .collect();
+        if !globals.is_empty() {
+            segments.push((blocks.block_count() - 1, globals, k6));
+        }
+        for &(bk, rows, sk) in &segments {
+            for &(bl, cols, sl) in &segments {
+                // Stored as (larger block, smaller block); read transposed otherwise.
+                let (bi, bj, transposed) = if bk >= bl {
+                    (bk, bl, false)
+                } else {
+                    (bl, bk, true)
+                };
+                let Some(id) = blocks.pair(bi, bj) else {
+                    continue;
+                };
+                let offsets = blocks.column_offsets(id);
+                for (y, &c) in cols.iter().enumerate() {
+                    for (x, &r) in rows.iter().enumerate() {
+                        let (ii, jj) = if transposed { (c, r) } else { (r, c) };
+                        out[(sl + y) * n + sk + x] = if bi != bj {
+                            values[offsets[jj] + ii]
+                        } else if ii >= jj {
+                            values[offsets[jj] + ii - jj]
+                        } else {
+                            values[offsets[ii] + jj - ii]
+                        };
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Why a factorisation failed: the first undetermined column, or a numerical failure.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FactorError {
@@ -249,5 +318,66 @@ impl PatternStorage {
         }
         self.solver.factor(&self.values)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A point's Q_cc gathered by blocks is the matrix entry by entry, on the pattern (both
+    /// orientations of a stored pair, a diagonal block's upper triangle, the global block)
+    /// and dense.
+    #[test]
+    fn a_points_cofactors_gathered_by_blocks_are_the_entries() {
+        let (n_exp, n_glob) = (4, 3);
+        let mut sizes = vec![6; n_exp];
+        sizes.push(n_glob);
+        let pairs = [
+            (1, 0),
+            (2, 1),
+            (3, 0),
+            (3, 1),
+            (3, 2),
+            (4, 0),
+            (4, 1),
+            (4, 2),
+            (4, 3),
+        ];
+        let blocks = Arc::new(BlockPattern::new(&sizes, pairs).unwrap());
+        let dim = blocks.pattern().dim();
+        // A symmetric matrix with distinct entries, zero outside the pattern.
+        let mut dense = DMatrix::zeros(dim, dim);
+        let mut values = vec![0.0; blocks.pattern().nnz()];
+        for col in 0..dim {
+            for slot in blocks.pattern().column_slots(col) {
+                let row = blocks.pattern().row_idx()[slot];
+                let v = 1.0 + (row * dim + col) as f64 / 7.0;
+                values[slot] = v;
+                dense[(row, col)] = v;
+                dense[(col, row)] = v;
+            }
+        }
+        let pattern = CameraCofactors::Pattern { blocks, values };
+        let dense = CameraCofactors::Dense(dense);
+        let m6 = 6 * n_exp;
+        let (exposures, globals) = ([3, 0, 1], [2, 0]);
+        let columns: Vec<usize> = exposures
+            .iter()
+            .flat_map(|e| (0..6).map(move |a| 6 * e + a))
+            .chain(globals.iter().map(|c| m6 + c))
+            .collect();
+        let n = columns.len();
+        for q in [&pattern, &dense] {
+            let mut out = Vec::new();
+            q.gather(m6, &exposures, &globals, &mut out);
+            assert_eq!(out.len(), n * n);
+            for (b, &cb) in columns.iter().enumerate() {
+                for (a, &ca) in columns.iter().enumerate() {
+                    assert_eq!(out[b * n + a], q[(ca, cb)], "entry ({ca}, {cb})");
+                    assert_ne!(out[b * n + a], 0.0, "({ca}, {cb}) is in the pattern");
+                }
+            }
+        }
     }
 }

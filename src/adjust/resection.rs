@@ -3,6 +3,7 @@
 //! tie points until every exposure is oriented.
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use rayon::prelude::*;
 
 use super::AdjustError;
 use super::collinearity::d_xy_d_uvw;
@@ -128,12 +129,20 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
         ));
     }
     // With every exposure oriented, intersect all non-control points from all their rays.
-    for (j, list) in problem.point_observations.iter().enumerate() {
-        if flight.points[j].is_control() {
-            continue;
-        }
-        if let Some(x) = intersect(&rays_of(&poses, list)) {
-            known[j] = Some(x);
+    // Each point on its own: in parallel, in point order.
+    let intersected: Vec<Option<Vector3<f64>>> = problem
+        .point_observations
+        .par_iter()
+        .enumerate()
+        .map(|(j, list)| {
+            (!flight.points[j].is_control())
+                .then(|| intersect(&rays_of(&poses, list)))
+                .flatten()
+        })
+        .collect();
+    for (k, x) in known.iter_mut().zip(intersected) {
+        if x.is_some() {
+            *k = x;
         }
     }
     // Points no oriented pair could intersect are left at the block centre; the determinability

@@ -14,11 +14,11 @@ use std::sync::Arc;
 
 use rustc_hash::FxHashMap;
 
-use nalgebra::{
-    DMatrix, DVector, Matrix2x3, Matrix2x6, Matrix3, Matrix6, Matrix6x3, RowVector3, Vector3,
-};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Matrix6x3, RowVector3, Vector3};
+use rayon::prelude::*;
 
-use super::evaluate::{MAX_IMAGE_GLOBALS, State, frames, image_row, prior_rows};
+use super::evaluate::{State, frames, prior_rows};
+use super::point_elimination::{Context, Partial};
 use super::problem::Problem;
 
 /// The reduced camera system in block form: 6×6 exposure blocks on the covisibility pattern
@@ -85,10 +85,10 @@ pub struct PointBlock {
 
 /// Where the contribution of one pair of a point's observations goes in the reduced system.
 #[derive(Debug, Clone, Copy)]
-struct PairSlot {
-    block: usize,
+pub(super) struct PairSlot {
+    pub(super) block: usize,
     /// The pair (a, b) lies in the upper triangle: add the transpose.
-    transposed: bool,
+    pub(super) transposed: bool,
 }
 
 /// The covisibility pattern of one solve: diagonal blocks, every pair of exposures that see one
@@ -128,7 +128,7 @@ impl Pattern {
         &self.obs[self.obs_ptr[j]..self.obs_ptr[j + 1]]
     }
 
-    fn point_pairs(&self, j: usize) -> &[PairSlot] {
+    pub(super) fn point_pairs(&self, j: usize) -> &[PairSlot] {
         &self.pair_slots[self.pair_ptr[j]..self.pair_ptr[j + 1]]
     }
 }
@@ -179,67 +179,32 @@ pub fn covisibility_pattern(problem: &Problem) -> Arc<Pattern> {
     })
 }
 
-/// `dst[q] += a·x[q] + b·y[q]` over `dst`'s length.
-#[inline(always)]
-fn axpy2(dst: &mut [f64], a: f64, x: &[f64], b: f64, y: &[f64]) {
-    let n = dst.len();
-    let (x, y) = (&x[..n], &y[..n]);
-    for q in 0..n {
-        dst[q] += a * x[q] + b * y[q];
-    }
-}
-
-/// `dst[q] -= a·x[q] + b·y[q] + c·z[q]` over `dst`'s length.
-#[inline(always)]
-fn axpy3_sub(dst: &mut [f64], a: f64, x: &[f64], b: f64, y: &[f64], c: f64, z: &[f64]) {
-    let n = dst.len();
-    let (x, y, z) = (&x[..n], &y[..n], &z[..n]);
-    for q in 0..n {
-        dst[q] -= a * x[q] + b * y[q] + c * z[q];
-    }
-}
-
 /// What [`assemble`] returns: the reduced system, the per-point blocks and vᵀPv.
 type Assembled = (ReducedSystem, Vec<Option<PointBlock>>, f64);
 
 /// Linearises everything at `state`, applies LM damping `lambda` (N_ii·(1+λ)) and eliminates
 /// the points. Returns the reduced system, the per-point blocks and vᵀPv at `state`.
-///
-/// On x86-64 CPUs with AVX2 the same code runs compiled for 4-wide vectors (no FMA, so the
-/// results are bitwise those of the baseline build).
 pub fn assemble(
     problem: &Problem,
     state: &State,
     pattern: &Arc<Pattern>,
     lambda: f64,
 ) -> Assembled {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available on this CPU (checked just above).
-            return unsafe { assemble_avx2(problem, state, pattern, lambda) };
-        }
-    }
-    assemble_generic(problem, state, pattern, lambda)
+    let chunks = if problem.flight.points.len() >= PARALLEL_POINTS {
+        POINT_CHUNKS
+    } else {
+        1
+    };
+    assemble_in_chunks(problem, state, pattern, lambda, chunks)
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn assemble_avx2(
+/// [`assemble`] with the points eliminated in `chunks` chunks (at least one).
+pub(super) fn assemble_in_chunks(
     problem: &Problem,
     state: &State,
     pattern: &Arc<Pattern>,
     lambda: f64,
-) -> Assembled {
-    assemble_generic(problem, state, pattern, lambda)
-}
-
-#[inline(always)]
-fn assemble_generic(
-    problem: &Problem,
-    state: &State,
-    pattern: &Arc<Pattern>,
-    lambda: f64,
+    chunks: usize,
 ) -> Assembled {
     let n_exp = problem.flight.exposures.len();
     let (cols, n_glob) = problem.active_columns();
@@ -279,10 +244,9 @@ fn assemble_generic(
         }
     }
 
-    // Image observations point by point. Every image row has the same image globals
-    // (boresight, self-calibration) in the same order; the active ones are accumulated by slot
-    // q (column `img_cols[q]`): `gg` (q×q), `border_q` (per exposure column 6e+a a run of
-    // slots) and `rhs_q`.
+    // Image observations point by point, in chunks (see `point_elimination`). Every image row
+    // has the same image globals (boresight, self-calibration) in the same order; the active
+    // ones are accumulated by slot q (column `img_cols[q]`).
     let frames = frames(problem, state);
     let mut img_globals: Vec<usize> = problem
         .boresight
@@ -296,102 +260,36 @@ fn assemble_generic(
         .filter_map(|(s, g)| cols[*g].map(|c| (s, c)))
         .unzip();
     let ka = img_cols.len();
-    let mut gg = vec![0.0; ka * ka];
-    let mut border_q = vec![0.0; m6 * ka];
-    let mut rhs_q = vec![0.0; ka];
-    let (mut gx, mut gy) = ([0.0; MAX_IMAGE_GLOBALS], [0.0; MAX_IMAGE_GLOBALS]);
-    let mut blocks: Vec<Option<PointBlock>> = vec![None; n_points];
-    // The point's rows (exposure, J_e, J_p) and their image-global columns, kept for the
-    // border pass below.
-    let mut point_rows: Vec<(usize, Matrix2x6<f64>, Matrix2x3<f64>)> = Vec::new();
-    let (mut gxs, mut gys) = (Vec::new(), Vec::new());
-    for j in 0..n_points {
-        let kept = pattern.point_observations(j);
-        if kept.is_empty() {
-            continue;
-        }
-        let mut w_exposures = Vec::with_capacity(kept.len());
-        // W_gj by slot, one run per point coordinate.
-        let mut wg = [[0.0; MAX_IMAGE_GLOBALS]; 3];
-        point_rows.clear();
-        gxs.clear();
-        gys.clear();
-        for &i in kept {
-            let row = image_row(problem, state, &frames, i);
-            cost += row.r.norm_squared();
-            let e = problem.flight.observations[i].exposure;
-            let jp = &row.j_point;
-            let je = &row.j_exposure;
-            v[j] += jp.transpose() * jp;
-            bp[j] -= jp.transpose() * row.r;
-            sys.blocks[pattern.diagonal(e)] += je.transpose() * je;
-            let g = je.transpose() * row.r;
-            for a in 0..6 {
-                sys.rhs[6 * e + a] -= g[a];
-            }
-            w_exposures.push((e, je.transpose() * jp));
-            debug_assert_eq!(row.n_globals, img_globals.len());
-            for (q, &s) in img_slots.iter().enumerate() {
-                gx[q] = row.j_globals[s].1.x;
-                gy[q] = row.j_globals[s].1.y;
-            }
-            let (gx, gy) = (&gx[..ka], &gy[..ka]);
-            // Lower triangle (t ≤ q) only; mirrored when mapped to the columns.
-            for q in 0..ka {
-                axpy2(&mut gg[q * ka..q * ka + q + 1], gx[q], gx, gy[q], gy);
-            }
-            axpy2(&mut rhs_q, -row.r.x, gx, -row.r.y, gy);
-            for (p, w) in wg.iter_mut().enumerate() {
-                axpy2(&mut w[..ka], jp[(0, p)], gx, jp[(1, p)], gy);
-            }
-            point_rows.push((e, *je, *jp));
-            gxs.extend_from_slice(gx);
-            gys.extend_from_slice(gy);
-        }
-        if ka > 0 {
-            // Border: each row's own term and its share of the point's elimination together,
-            // J_eᵀ J_g − W_e V⁻¹ W_gᵀ = J_eᵀ (J_g − J_p Y_gᵀ) with Y_g = W_g V⁻¹ (damped V).
-            let mut vd = v[j];
-            for a in 0..3 {
-                vd[(a, a)] *= 1.0 + lambda;
-            }
-            let mut y = [[0.0; MAX_IMAGE_GLOBALS]; 3];
-            if let Some(v_inv) = vd.try_inverse() {
-                for q in 0..ka {
-                    let yq = RowVector3::new(wg[0][q], wg[1][q], wg[2][q]) * v_inv;
-                    for p in 0..3 {
-                        y[p][q] = yq[p];
-                    }
-                }
-            }
-            let (mut hx, mut hy) = ([0.0; MAX_IMAGE_GLOBALS], [0.0; MAX_IMAGE_GLOBALS]);
-            for (k, (e, je, jp)) in point_rows.iter().enumerate() {
-                let (gx, gy) = (&gxs[k * ka..(k + 1) * ka], &gys[k * ka..(k + 1) * ka]);
-                for q in 0..ka {
-                    hx[q] = gx[q]
-                        - (jp[(0, 0)] * y[0][q] + jp[(0, 1)] * y[1][q] + jp[(0, 2)] * y[2][q]);
-                    hy[q] = gy[q]
-                        - (jp[(1, 0)] * y[0][q] + jp[(1, 1)] * y[1][q] + jp[(1, 2)] * y[2][q]);
-                }
-                for a in 0..6 {
-                    let run = &mut border_q[(6 * e + a) * ka..(6 * e + a + 1) * ka];
-                    axpy2(run, je[(0, a)], &hx, je[(1, a)], &hy);
-                }
-            }
-        }
-        let w_globals = (0..ka)
-            .map(|q| (img_cols[q], RowVector3::new(wg[0][q], wg[1][q], wg[2][q])))
-            .collect();
-        blocks[j] = Some(PointBlock {
-            v: v[j],
-            v_inv: Matrix3::zeros(),
-            bp: bp[j],
-            w_exposures,
-            w_globals,
-        });
-    }
+    let context = Context {
+        problem,
+        state,
+        frames: &frames,
+        pattern,
+        lambda,
+        img_slots: &img_slots,
+        img_cols: &img_cols,
+        prior_v: &v,
+        prior_bp: &bp,
+    };
+    let partials: Vec<Partial> = point_chunks(n_points, chunks)
+        .into_par_iter()
+        .map(|points| context.chunk(points))
+        .collect();
+    // Summed in chunk order: the same bits on any number of threads.
+    let mut partials = partials.into_iter();
+    let Some(mut points) = partials.next() else {
+        unreachable!("point_chunks gives at least one chunk");
+    };
+    partials.for_each(|p| points.absorb(p));
 
-    // Damping on the camera side (the points' is applied before their inversion below).
+    cost += points.cost;
+    for e in 0..n_exp {
+        sys.blocks[pattern.diagonal(e)] += points.u_diagonal[e];
+    }
+    for (r, x) in sys.rhs.iter_mut().zip(&points.rhs) {
+        *r += x;
+    }
+    // Damping on the camera side (the points' is applied before their inversion).
     if lambda > 0.0 {
         for e in 0..n_exp {
             let k = pattern.diagonal(e);
@@ -402,97 +300,43 @@ fn assemble_generic(
         }
     }
     // The image globals' normal block joins the global block before its damping.
-    let mut gq = gg;
-    add_lower_symmetric(&mut sys.global, &img_cols, &gq);
+    add_lower_symmetric(&mut sys.global, &img_cols, &points.gg);
     if lambda > 0.0 {
         for g in 0..n_glob {
             sys.global[(g, g)] *= 1.0 + lambda;
         }
     }
-
-    // Elimination of the points; the image globals' part again by slot.
-    gq.iter_mut().for_each(|x| *x = 0.0);
-    let mut y_exp: Vec<Matrix6x3<f64>> = Vec::new();
-    let (mut yg, mut wgs) = ([[0.0; MAX_IMAGE_GLOBALS]; 3], [[0.0; MAX_IMAGE_GLOBALS]; 3]);
-    for (j, block) in blocks.iter_mut().enumerate() {
-        let Some(block) = block else { continue };
-        let mut vd = block.v;
-        for a in 0..3 {
-            vd[(a, a)] *= 1.0 + lambda;
-        }
-        let Some(v_inv) = vd.try_inverse() else {
-            continue;
-        };
-        block.v_inv = v_inv;
-        y_exp.clear();
-        y_exp.extend(block.w_exposures.iter().map(|(_, w)| w * v_inv));
-        let mut slots = pattern.point_pairs(j).iter();
-        for (a, (e1, y1)) in block
-            .w_exposures
-            .iter()
-            .map(|w| w.0)
-            .zip(&y_exp)
-            .enumerate()
-        {
-            for (_, w2) in &block.w_exposures[..=a] {
-                let Some(slot) = slots.next() else { break };
-                sub_outer(&mut sys.blocks[slot.block], y1, w2, slot.transposed);
-            }
-            let r = y1 * block.bp;
-            for t in 0..6 {
-                sys.rhs[6 * e1 + t] -= r[t];
-            }
-        }
-        if ka == 0 {
-            continue;
-        }
-        for (q, (_, w)) in block.w_globals.iter().enumerate() {
-            let y = w * v_inv;
-            for p in 0..3 {
-                yg[p][q] = y[p];
-                wgs[p][q] = w[p];
-            }
-        }
-        let (y0, y1, y2) = (&yg[0][..ka], &yg[1][..ka], &yg[2][..ka]);
-        let (w0, w1, w2) = (&wgs[0][..ka], &wgs[1][..ka], &wgs[2][..ka]);
-        for q in 0..ka {
-            let run = &mut gq[q * ka..q * ka + q + 1];
-            axpy3_sub(run, y0[q], w0, y1[q], w1, y2[q], w2);
-        }
-        let (b0, b1, b2) = (block.bp.x, block.bp.y, block.bp.z);
-        axpy3_sub(&mut rhs_q, b0, y0, b1, y1, b2, y2);
+    // The points' Schur terms.
+    for (block, schur) in sys.blocks.iter_mut().zip(&points.schur) {
+        *block += schur;
     }
-    add_lower_symmetric(&mut sys.global, &img_cols, &gq);
+    add_lower_symmetric(&mut sys.global, &img_cols, &points.gq);
     for q in 0..ka {
-        sys.rhs[m6 + img_cols[q]] += rhs_q[q];
+        sys.rhs[m6 + img_cols[q]] += points.rhs_q[q];
     }
     if ka > 0 {
         let border = sys.border.as_mut_slice();
-        for (col, run) in border_q.chunks_exact(ka).enumerate() {
+        for (col, run) in points.border_q.chunks_exact(ka).enumerate() {
             for (q, x) in run.iter().enumerate() {
                 border[col * n_glob + img_cols[q]] += x;
             }
         }
     }
-    (sys, blocks, cost)
+    (sys, points.blocks, cost)
 }
 
-/// `block −= Y·Wᵀ` (or its transpose) for 6×3 `y`, `w`: written out because nalgebra's generic
-/// fixed-size product (and its element-wise negation) is far slower in this innermost loop.
-#[inline(always)]
-fn sub_outer(block: &mut Matrix6<f64>, y: &Matrix6x3<f64>, w: &Matrix6x3<f64>, transposed: bool) {
-    let dst = block.as_mut_slice();
-    let (y, w) = (y.as_slice(), w.as_slice());
-    let (a, b) = if transposed { (w, y) } else { (y, w) };
-    // Column c of A·Bᵀ is Σ_p A[:, p]·B[c, p]; stored at column c (or row c if transposed,
-    // which is column c of (A·Bᵀ)ᵀ = B·Aᵀ: the same loop with the roles swapped).
-    for c in 0..6 {
-        let (b0, b1, b2) = (b[c], b[6 + c], b[12 + c]);
-        let col = &mut dst[6 * c..6 * c + 6];
-        for r in 0..6 {
-            col[r] -= a[r] * b0 + a[6 + r] * b1 + a[12 + r] * b2;
-        }
-    }
+/// Points of a problem this large are eliminated in [`POINT_CHUNKS`] chunks on rayon's pool;
+/// below it in one (a calibration flight: a few hundred points, where a split costs more than
+/// it saves). Fixed numbers, so that the sums never depend on the thread count.
+const PARALLEL_POINTS: usize = 4096;
+const POINT_CHUNKS: usize = 4;
+
+/// `chunks` (at least one) consecutive point ranges covering `0..n_points`.
+fn point_chunks(n_points: usize, chunks: usize) -> Vec<std::ops::Range<usize>> {
+    let chunks = chunks.max(1);
+    (0..chunks)
+        .map(|c| c * n_points / chunks..(c + 1) * n_points / chunks)
+        .collect()
 }
 
 /// Adds the lower triangle of the slot matrix `m` (ka × ka, row-major) at columns `cols`

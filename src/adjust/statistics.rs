@@ -4,6 +4,7 @@
 //! observations; normalized residuals wᵢ = vᵢ / √(rᵢ) (Baarda, a priori σ0 = 1).
 
 use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
 
 use super::evaluate::{PriorRow, State, frames, image_row, prior_count, prior_rows};
 use super::problem::{GROUP_IMAGE, ObservationGroup, PerGroup, Problem};
@@ -145,6 +146,9 @@ pub fn cofactors_and_statistics(
 /// Per point, T = Wᵀ Q_cc (3 × its camera columns) serves both Q_pp = V⁻¹ + V⁻¹ T W V⁻¹ and
 /// Q_pc = −V⁻¹ T; per exposure, the block of Q_cc over its 6 columns and the image globals is
 /// gathered once for the Jc Qcc Jcᵀ of all its rows.
+///
+/// Points are independent: they are taken in fixed chunks on rayon's pool and the chunks'
+/// rows joined in point order, so every figure is the same to the bit on any number of threads.
 pub fn point_statistics(
     problem: &Problem,
     state: &State,
@@ -153,11 +157,6 @@ pub fn point_statistics(
 ) -> (Cofactors, Vec<ObservationStatistic>) {
     let n_exp = problem.flight.exposures.len();
     let m6 = 6 * n_exp;
-    let (active, _) = problem.active_columns();
-    let qc = &camera;
-    let frames = frames(problem, state);
-    let mut points: Vec<Option<Matrix3<f64>>> = vec![None; solution.points.len()];
-    let mut out = Vec::new();
     // The active image globals (boresight, self-calibration) as reduced-system columns, in the
     // order of every image row's and every point's global entries.
     let img_cols: Vec<usize> = solution
@@ -168,119 +167,167 @@ pub fn point_statistics(
         .map(|b| b.w_globals.iter().map(|(c, _)| m6 + c).collect())
         .unwrap_or_default();
     let ne = 6 + img_cols.len();
-    // Q_cc over (6 columns of e, image globals), column-major ne × ne, gathered on first use.
-    let mut q_exposure: Vec<Option<Vec<f64>>> = vec![None; n_exp];
-    let mut t = Vec::new();
-    let mut qpc: Vec<Vector3<f64>> = Vec::new();
-    let mut jc = vec![[0.0; 2]; ne];
-    let dense = match &camera {
-        CameraCofactors::Dense(m) => Some((m.as_slice(), m.nrows())),
-        CameraCofactors::Pattern { .. } => None,
+    // Q_cc over (6 columns of e, image globals), column-major ne × ne, for every exposure.
+    let q_exposure: Vec<Vec<f64>> = (0..n_exp)
+        .into_par_iter()
+        .map(|e| {
+            let idx = |a: usize| if a < 6 { 6 * e + a } else { img_cols[a - 6] };
+            let mut m = vec![0.0; ne * ne];
+            for b in 0..ne {
+                for a in 0..ne {
+                    m[b * ne + a] = camera[(idx(a), idx(b))];
+                }
+            }
+            m
+        })
+        .collect();
+    let context = PointContext {
+        problem,
+        state,
+        frames: frames(problem, state),
+        camera: &camera,
+        q_exposure,
+        ne,
+        m6,
     };
-    let mut local = vec![0usize; ne];
-    for (j, block) in solution.points.iter().enumerate() {
-        let Some(block) = block else { continue };
-        let cols = point_columns(block, m6);
-        // T = Wᵀ Q_cc restricted to the point's columns (3 × nc).
-        t.clear();
-        match dense {
-            // Straight from the columns of the dense Q_cc (same sums, no per-entry dispatch).
-            Some((q, n)) => t.extend(cols.iter().map(|(cb, _)| {
-                let column = &q[cb * n..(cb + 1) * n];
-                let mut s = Vector3::zeros();
-                for (ca, wa) in &cols {
-                    s += wa.transpose() * column[*ca];
-                }
-                s
-            })),
-            None => t.extend(cols.iter().map(|(cb, _)| {
-                let mut s = Vector3::zeros();
-                for (ca, wa) in &cols {
-                    s += wa.transpose() * qc[(*ca, *cb)];
-                }
-                s
-            })),
-        }
-        let mut z = Matrix3::zeros();
-        for (tb, (_, wb)) in t.iter().zip(&cols) {
-            z += wb.transpose() * tb.transpose();
-        }
-        let qpp = block.v_inv + block.v_inv * z * block.v_inv;
-        points[j] = Some(qpp);
-        qpc.clear();
-        qpc.extend(t.iter().map(|tb| -(block.v_inv * tb)));
-
-        let n_obs = block.w_exposures.len();
-        let kept = problem.point_observations[j]
-            .iter()
-            .copied()
-            .filter(|i| !problem.removed[*i]);
-        for (k, i) in kept.enumerate() {
-            let row = image_row(problem, state, &frames, i);
-            let e = problem.flight.observations[i].exposure;
-            debug_assert_eq!(block.w_exposures[k].0, e);
-            // Camera-side entries of this row (exposure 6 + active image globals) and their
-            // local columns in the point's list.
-            for a in 0..6 {
-                jc[a] = [row.j_exposure[(0, a)], row.j_exposure[(1, a)]];
-                local[a] = 6 * k + a;
-            }
-            let mut q = 6;
-            for (g, v) in &row.j_globals[..row.n_globals] {
-                if active[*g].is_some() {
-                    jc[q] = [v.x, v.y];
-                    local[q] = 6 * n_obs + (q - 6);
-                    q += 1;
-                }
-            }
-            debug_assert_eq!(q, ne);
-            let qe = q_exposure[e].get_or_insert_with(|| {
-                let idx = |a: usize| if a < 6 { 6 * e + a } else { img_cols[a - 6] };
-                let mut m = vec![0.0; ne * ne];
-                for b in 0..ne {
-                    for a in 0..ne {
-                        m[b * ne + a] = qc[(idx(a), idx(b))];
-                    }
-                }
-                m
-            });
-            let mut d = [0.0; 2];
-            for (b, jb) in jc.iter().enumerate() {
-                let column = &qe[b * ne..(b + 1) * ne];
-                // Both rows in one pass (each sum in the same order as a separate one).
-                let mut u = [0.0; 2];
-                for (ja, q) in jc.iter().zip(column) {
-                    u[0] += ja[0] * q;
-                    u[1] += ja[1] * q;
-                }
-                for r in 0..2 {
-                    d[r] += u[r] * jb[r];
-                }
-                // Cross term Jc Qcp Jpᵀ, twice (both triangles of the symmetric product).
-                let q_pb = qpc[local[b]];
-                for r in 0..2 {
-                    d[r] += 2.0 * jb[r] * row.j_point.row(r).dot(&q_pb.transpose());
-                }
-            }
-            for r in 0..2 {
-                let jp = row.j_point.row(r);
-                d[r] += (jp * qpp).dot(&jp);
-            }
-            out.push(ObservationStatistic {
-                group: GROUP_IMAGE,
-                observation: Some(i),
-                exposure: None,
-                point: Some(j),
-                v: Rows::new(&[row.r.x, row.r.y]),
-                redundancy: Rows::new(&[1.0 - d[0], 1.0 - d[1]]),
-            });
-        }
+    let chunks: Vec<PointChunk> = solution
+        .points
+        .par_chunks(POINT_CHUNK)
+        .enumerate()
+        .map(|(c, blocks)| context.chunk(c * POINT_CHUNK, blocks))
+        .collect();
+    let mut points = Vec::with_capacity(solution.points.len());
+    let mut out = Vec::with_capacity(chunks.iter().map(|(_, rows)| rows.len()).sum());
+    for (q, rows) in chunks {
+        points.extend(q);
+        out.extend(rows);
     }
     let q = Cofactors { camera, points };
+    let active = problem.active_columns().0;
     for row in prior_rows(problem, state) {
         out.push(prior_statistic(&row, problem, &q, m6, &active));
     }
     (q, out)
+}
+
+/// Q_pp of a chunk's points and the statistics of their image rows.
+type PointChunk = (Vec<Option<Matrix3<f64>>>, Vec<ObservationStatistic>);
+
+/// Points per unit of parallel work in [`point_statistics`]: a fixed size, so that the split
+/// does not depend on the thread count.
+const POINT_CHUNK: usize = 2048;
+
+/// What every point's statistics read: the state's frames and the gathered Q_cc blocks.
+struct PointContext<'a> {
+    problem: &'a Problem<'a>,
+    state: &'a State,
+    frames: Vec<super::evaluate::Frame>,
+    camera: &'a CameraCofactors,
+    q_exposure: Vec<Vec<f64>>,
+    ne: usize,
+    m6: usize,
+}
+
+impl PointContext<'_> {
+    /// Q_pp and the image rows' statistics of the points `first..first + blocks.len()`.
+    fn chunk(&self, first: usize, blocks: &[Option<PointBlock>]) -> PointChunk {
+        let (problem, state, ne, m6) = (self.problem, self.state, self.ne, self.m6);
+        let (active, _) = problem.active_columns();
+        let qc = self.camera;
+        let mut points: Vec<Option<Matrix3<f64>>> = vec![None; blocks.len()];
+        let mut out = Vec::new();
+        let mut t = Vec::new();
+        let mut qpc: Vec<Vector3<f64>> = Vec::new();
+        let mut jc = vec![[0.0; 2]; ne];
+        let mut local = vec![0usize; ne];
+        let (mut exposures, mut globals, mut q_local) = (Vec::new(), Vec::new(), Vec::new());
+        for (offset, block) in blocks.iter().enumerate() {
+            let Some(block) = block else { continue };
+            let j = first + offset;
+            let cols = point_columns(block, m6);
+            // Q_cc over the point's columns, then T = Wᵀ Q_cc restricted to them (3 × nc).
+            exposures.clear();
+            exposures.extend(block.w_exposures.iter().map(|(e, _)| *e));
+            globals.clear();
+            globals.extend(block.w_globals.iter().map(|(c, _)| *c));
+            qc.gather(m6, &exposures, &globals, &mut q_local);
+            let nc = cols.len();
+            t.clear();
+            t.extend(q_local.chunks_exact(nc).map(|column| {
+                let mut s = Vector3::zeros();
+                for ((_, wa), q) in cols.iter().zip(column) {
+                    s += wa.transpose() * *q;
+                }
+                s
+            }));
+            let mut z = Matrix3::zeros();
+            for (tb, (_, wb)) in t.iter().zip(&cols) {
+                z += wb.transpose() * tb.transpose();
+            }
+            let qpp = block.v_inv + block.v_inv * z * block.v_inv;
+            points[offset] = Some(qpp);
+            qpc.clear();
+            qpc.extend(t.iter().map(|tb| -(block.v_inv * tb)));
+
+            let n_obs = block.w_exposures.len();
+            let kept = problem.point_observations[j]
+                .iter()
+                .copied()
+                .filter(|i| !problem.removed[*i]);
+            for (k, i) in kept.enumerate() {
+                let row = image_row(problem, state, &self.frames, i);
+                let e = problem.flight.observations[i].exposure;
+                debug_assert_eq!(block.w_exposures[k].0, e);
+                // Camera-side entries of this row (exposure 6 + active image globals) and
+                // their local columns in the point's list.
+                for a in 0..6 {
+                    jc[a] = [row.j_exposure[(0, a)], row.j_exposure[(1, a)]];
+                    local[a] = 6 * k + a;
+                }
+                let mut q = 6;
+                for (g, v) in &row.j_globals[..row.n_globals] {
+                    if active[*g].is_some() {
+                        jc[q] = [v.x, v.y];
+                        local[q] = 6 * n_obs + (q - 6);
+                        q += 1;
+                    }
+                }
+                debug_assert_eq!(q, ne);
+                let qe = &self.q_exposure[e];
+                let mut d = [0.0; 2];
+                for (b, jb) in jc.iter().enumerate() {
+                    let column = &qe[b * ne..(b + 1) * ne];
+                    // Both rows in one pass (each sum in the same order as a separate one).
+                    let mut u = [0.0; 2];
+                    for (ja, q) in jc.iter().zip(column) {
+                        u[0] += ja[0] * q;
+                        u[1] += ja[1] * q;
+                    }
+                    for r in 0..2 {
+                        d[r] += u[r] * jb[r];
+                    }
+                    // Cross term Jc Qcp Jpᵀ, twice (both triangles of the symmetric product).
+                    let q_pb = qpc[local[b]];
+                    for r in 0..2 {
+                        d[r] += 2.0 * jb[r] * row.j_point.row(r).dot(&q_pb.transpose());
+                    }
+                }
+                for r in 0..2 {
+                    let jp = row.j_point.row(r);
+                    d[r] += (jp * qpp).dot(&jp);
+                }
+                out.push(ObservationStatistic {
+                    group: GROUP_IMAGE,
+                    observation: Some(i),
+                    exposure: None,
+                    point: Some(j),
+                    v: Rows::new(&[row.r.x, row.r.y]),
+                    redundancy: Rows::new(&[1.0 - d[0], 1.0 - d[1]]),
+                });
+            }
+        }
+        (points, out)
+    }
 }
 
 fn prior_statistic(

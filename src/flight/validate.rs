@@ -30,6 +30,12 @@ pub struct FlightDefaults {
 /// Parses the wire format; a syntax or type error names the pointer where it occurred.
 pub fn parse_document(bytes: &[u8]) -> Result<FlightDocument, FlightError> {
     super::shape::objects_only(bytes)?;
+    // Without path tracking first (a mission block's half million observations parse in
+    // two thirds of the time); only a refused document is parsed again to say where.
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    if let Ok(doc) = FlightDocument::deserialize(&mut de) {
+        return Ok(doc);
+    }
     let de = &mut serde_json::Deserializer::from_slice(bytes);
     let doc: FlightDocument = serde_path_to_error::deserialize(de).map_err(|e| {
         let pointer = path_to_pointer(e.path());
@@ -202,6 +208,8 @@ pub fn validate_document(
             "needs at least one exposure",
         ));
     }
+    // SipHash, not Fx: the ids are the poster's choice, and colliding ones must not make a
+    // document's validation quadratic. Keyed by the document's own strings, no copy per row.
     let mut exposure_index = HashMap::new();
     let mut exposures = Vec::with_capacity(doc.exposures.len());
     for (i, e) in doc.exposures.iter().enumerate() {
@@ -246,14 +254,14 @@ pub fn validate_document(
         });
     }
 
-    let mut point_index: HashMap<String, usize> = HashMap::new();
+    let mut point_index: HashMap<&str, usize> = HashMap::new();
     let mut points = Vec::new();
     for (i, g) in doc.ground_points.iter().enumerate() {
         let p = |field: &str| format!("/ground_points/{i}{field}");
         if g.id.is_empty() {
             return Err(FlightError::invalid(p("/id"), "must not be empty"));
         }
-        if point_index.insert(g.id.clone(), points.len()).is_some() {
+        if point_index.insert(g.id.as_str(), points.len()).is_some() {
             return Err(FlightError::invalid(
                 p("/id"),
                 format!("duplicate ground point id {:?}", g.id),
@@ -304,7 +312,7 @@ pub fn validate_document(
         if o.point.is_empty() {
             return Err(FlightError::invalid(p("/point"), "must not be empty"));
         }
-        let point = *point_index.entry(o.point.clone()).or_insert_with(|| {
+        let point = *point_index.entry(o.point.as_str()).or_insert_with(|| {
             points.push(GroundPoint {
                 id: o.point.clone(),
                 role: None,
