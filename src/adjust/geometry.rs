@@ -4,8 +4,6 @@
 //! observation of the point removed, so the redundancy stays exact — and named in a warning;
 //! the caller adjusts again.
 
-use rayon::prelude::*;
-
 use super::AdjustError;
 use super::determinability;
 use super::evaluate::frames;
@@ -35,41 +33,38 @@ pub fn drop_unsound_points(
     let frames = frames(problem, &solution.state);
     let problem_ref: &Problem = problem;
     // Each point on its own, in parallel; the lists come out in point order.
-    let soundness: Vec<Soundness> = (0..flight.points.len())
-        .into_par_iter()
-        .map(|j| {
-            if !problem_ref.point_active(j) {
-                return Soundness::Sound;
-            }
-            let determined = solution
-                .points
-                .get(j)
-                .and_then(Option::as_ref)
-                .is_some_and(|b| {
-                    let eig = b.v.symmetric_eigenvalues();
-                    let (lo, hi) = (eig.min(), eig.max());
-                    hi > 0.0 && lo / hi > MIN_POINT_CONDITION && b.v_inv.iter().any(|v| *v != 0.0)
-                });
-            if !determined {
-                return Soundness::Undetermined;
-            }
-            let x = solution.state.points[j];
-            let in_front = problem_ref.point_observations[j]
-                .iter()
-                .filter(|i| !problem_ref.removed[**i])
-                .all(|i| {
-                    let e = flight.observations[*i].exposure;
-                    let uvw = frames[e].rotation.tr_mul(&(x - solution.state.centres[e]));
-                    // The camera looks along its −z axis: a point in front has w < 0.
-                    uvw.z < 0.0
-                });
-            if in_front {
-                Soundness::Sound
-            } else {
-                Soundness::Behind
-            }
-        })
-        .collect();
+    let soundness: Vec<Soundness> = problem_ref.map_points(|j| {
+        if !problem_ref.point_active(j) {
+            return Soundness::Sound;
+        }
+        let determined = solution
+            .points
+            .get(j)
+            .and_then(Option::as_ref)
+            .is_some_and(|b| {
+                let eig = b.v.symmetric_eigenvalues();
+                let (lo, hi) = (eig.min(), eig.max());
+                hi > 0.0 && lo / hi > MIN_POINT_CONDITION && b.v_inv.iter().any(|v| *v != 0.0)
+            });
+        if !determined {
+            return Soundness::Undetermined;
+        }
+        let x = solution.state.points[j];
+        let in_front = problem_ref.point_observations[j]
+            .iter()
+            .filter(|i| !problem_ref.removed[**i])
+            .all(|i| {
+                let e = flight.observations[*i].exposure;
+                let uvw = frames[e].rotation.tr_mul(&(x - solution.state.centres[e]));
+                // The camera looks along its −z axis: a point in front has w < 0.
+                uvw.z < 0.0
+            });
+        if in_front {
+            Soundness::Sound
+        } else {
+            Soundness::Behind
+        }
+    });
     let of = |kind: Soundness| -> Vec<usize> {
         (0..soundness.len())
             .filter(|&j| soundness[j] == kind)

@@ -116,15 +116,19 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     };
 
     // The statistics and the control-only adjustment behind the EO differences are
-    // independent: on both cores at once.
+    // independent: on both cores at once for a large block.
     let boresight_rad = solution.state.boresight(&problem);
-    let (statistics, eo_differences) = rayon::join(
-        || match cached {
-            Some(c) => Ok(c),
-            None => cofactors_and_statistics(&problem, &solution.state, &solution),
-        },
-        || eo_differences::eo_differences(flight, &solution, &problem, boresight_rad),
-    );
+    let statistics = || match cached {
+        Some(c) => Ok(c),
+        None => cofactors_and_statistics(&problem, &solution.state, &solution),
+    };
+    let eo_differences =
+        || eo_differences::eo_differences(flight, &solution, &problem, boresight_rad);
+    let (statistics, eo_differences) = if problem.parallel() {
+        rayon::join(statistics, eo_differences)
+    } else {
+        (statistics(), eo_differences())
+    };
     let (q, stats) = statistics?;
     let redundancy = statistics::redundancy(&problem, &solution);
     if redundancy <= 0 {

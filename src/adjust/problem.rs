@@ -4,6 +4,7 @@
 //! drifts, zero-sum strip attitude offsets, self-calibration.
 
 use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
 
 use super::self_calibration::SelfCalibrationModel;
 use crate::flight::{AttitudeOffsetMode, BoresightMode, Flight, GroupMode, LeverArmMode};
@@ -483,11 +484,35 @@ impl<'a> Problem<'a> {
         self.self_calibration_basis.get(i * k..(i + 1) * k)
     }
 
+    /// Is the block large enough for its per-point work to go to rayon's pool? A calibration
+    /// flight (a few hundred points) is not: handing it over would cost more than it saves,
+    /// and the service's workers each adjust their own flight on their own thread.
+    pub fn parallel(&self) -> bool {
+        self.flight.points.len() >= PARALLEL_POINTS
+    }
+
+    /// `f` of every point in point order: on rayon's pool where [`Self::parallel`].
+    pub fn map_points<T, F>(&self, f: F) -> Vec<T>
+    where
+        T: Send,
+        F: Fn(usize) -> T + Sync + Send,
+    {
+        let n = self.flight.points.len();
+        if self.parallel() {
+            (0..n).into_par_iter().map(f).collect()
+        } else {
+            (0..n).map(f).collect()
+        }
+    }
+
     /// Does point `j` take part (has at least one kept image observation)?
     pub fn point_active(&self, j: usize) -> bool {
         self.point_observations[j].iter().any(|i| !self.removed[*i])
     }
 }
+
+/// Points from which a block's per-point work runs in parallel (see [`Problem::parallel`]).
+pub const PARALLEL_POINTS: usize = 4096;
 
 /// A round origin near the data, so that products of coordinates stay well conditioned.
 fn reduction_origin(flight: &Flight) -> Vector3<f64> {

@@ -3,7 +3,6 @@
 //! tie points until every exposure is oriented.
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
-use rayon::prelude::*;
 
 use super::AdjustError;
 use super::collinearity::d_xy_d_uvw;
@@ -130,16 +129,11 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
     }
     // With every exposure oriented, intersect all non-control points from all their rays.
     // Each point on its own: in parallel, in point order.
-    let intersected: Vec<Option<Vector3<f64>>> = problem
-        .point_observations
-        .par_iter()
-        .enumerate()
-        .map(|(j, list)| {
-            (!flight.points[j].is_control())
-                .then(|| intersect(&rays_of(&poses, list)))
-                .flatten()
-        })
-        .collect();
+    let intersected: Vec<Option<Vector3<f64>>> = problem.map_points(|j| {
+        (!flight.points[j].is_control())
+            .then(|| intersect(&rays_of(&poses, &problem.point_observations[j])))
+            .flatten()
+    });
     for (k, x) in known.iter_mut().zip(intersected) {
         if x.is_some() {
             *k = x;

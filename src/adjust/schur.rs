@@ -190,11 +190,7 @@ pub fn assemble(
     pattern: &Arc<Pattern>,
     lambda: f64,
 ) -> Assembled {
-    let chunks = if problem.flight.points.len() >= PARALLEL_POINTS {
-        POINT_CHUNKS
-    } else {
-        1
-    };
+    let chunks = if problem.parallel() { POINT_CHUNKS } else { 1 };
     assemble_in_chunks(problem, state, pattern, lambda, chunks)
 }
 
@@ -271,10 +267,12 @@ pub(super) fn assemble_in_chunks(
         prior_v: &v,
         prior_bp: &bp,
     };
-    let partials: Vec<Partial> = point_chunks(n_points, chunks)
-        .into_par_iter()
-        .map(|points| context.chunk(points))
-        .collect();
+    let ranges = point_chunks(n_points, chunks);
+    let partials: Vec<Partial> = if ranges.len() > 1 {
+        ranges.into_par_iter().map(|p| context.chunk(p)).collect()
+    } else {
+        ranges.into_iter().map(|p| context.chunk(p)).collect()
+    };
     // Summed in chunk order: the same bits on any number of threads.
     let mut partials = partials.into_iter();
     let Some(mut points) = partials.next() else {
@@ -325,10 +323,8 @@ pub(super) fn assemble_in_chunks(
     (sys, points.blocks, cost)
 }
 
-/// Points of a problem this large are eliminated in [`POINT_CHUNKS`] chunks on rayon's pool;
-/// below it in one (a calibration flight: a few hundred points, where a split costs more than
-/// it saves). Fixed numbers, so that the sums never depend on the thread count.
-const PARALLEL_POINTS: usize = 4096;
+/// The points of a [`Problem::parallel`] block are eliminated in this many chunks on rayon's
+/// pool, others in one: a fixed number, so that the sums never depend on the thread count.
 const POINT_CHUNKS: usize = 4;
 
 /// `chunks` (at least one) consecutive point ranges covering `0..n_points`.

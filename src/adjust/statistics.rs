@@ -147,8 +147,8 @@ pub fn cofactors_and_statistics(
 /// Q_pc = −V⁻¹ T; per exposure, the block of Q_cc over its 6 columns and the image globals is
 /// gathered once for the Jc Qcc Jcᵀ of all its rows.
 ///
-/// Points are independent: they are taken in fixed chunks on rayon's pool and the chunks'
-/// rows joined in point order, so every figure is the same to the bit on any number of threads.
+/// Points are independent: they are taken in fixed chunks (on rayon's pool where the block
+/// is [`Problem::parallel`]) and the chunks' rows joined in point order, so every figure is the same to the bit on any number of threads.
 pub fn point_statistics(
     problem: &Problem,
     state: &State,
@@ -169,7 +169,6 @@ pub fn point_statistics(
     let ne = 6 + img_cols.len();
     // Q_cc over (6 columns of e, image globals), column-major ne × ne, for every exposure.
     let q_exposure: Vec<Vec<f64>> = (0..n_exp)
-        .into_par_iter()
         .map(|e| {
             let idx = |a: usize| if a < 6 { 6 * e + a } else { img_cols[a - 6] };
             let mut m = vec![0.0; ne * ne];
@@ -190,12 +189,23 @@ pub fn point_statistics(
         ne,
         m6,
     };
-    let chunks: Vec<PointChunk> = solution
-        .points
-        .par_chunks(POINT_CHUNK)
-        .enumerate()
-        .map(|(c, blocks)| context.chunk(c * POINT_CHUNK, blocks))
-        .collect();
+    let chunk =
+        |(c, blocks): (usize, &[Option<PointBlock>])| context.chunk(c * POINT_CHUNK, blocks);
+    let chunks: Vec<PointChunk> = if problem.parallel() {
+        solution
+            .points
+            .par_chunks(POINT_CHUNK)
+            .enumerate()
+            .map(chunk)
+            .collect()
+    } else {
+        solution
+            .points
+            .chunks(POINT_CHUNK)
+            .enumerate()
+            .map(chunk)
+            .collect()
+    };
     let mut points = Vec::with_capacity(solution.points.len());
     let mut out = Vec::with_capacity(chunks.iter().map(|(_, rows)| rows.len()).sum());
     for (q, rows) in chunks {
