@@ -148,7 +148,8 @@ pub fn cofactors_and_statistics(
 /// gathered once for the Jc Qcc Jcᵀ of all its rows.
 ///
 /// Points are independent: they are taken in fixed chunks (on rayon's pool where the block
-/// is [`Problem::parallel`]) and the chunks' rows joined in point order, so every figure is the same to the bit on any number of threads.
+/// is [`Problem::parallel`]) and the chunks' rows joined in point order, so every figure is
+/// the same to the bit on any number of threads.
 pub fn point_statistics(
     problem: &Problem,
     state: &State,
@@ -157,26 +158,21 @@ pub fn point_statistics(
 ) -> (Cofactors, Vec<ObservationStatistic>) {
     let n_exp = problem.flight.exposures.len();
     let m6 = 6 * n_exp;
-    // The active image globals (boresight, self-calibration) as reduced-system columns, in the
-    // order of every image row's and every point's global entries.
-    let img_cols: Vec<usize> = solution
+    // The active image globals (boresight, self-calibration), in the order of every image
+    // row's and every point's global entries.
+    let img_globals: Vec<usize> = solution
         .points
         .iter()
         .flatten()
         .next()
-        .map(|b| b.w_globals.iter().map(|(c, _)| m6 + c).collect())
+        .map(|b| b.w_globals.iter().map(|(c, _)| *c).collect())
         .unwrap_or_default();
-    let ne = 6 + img_cols.len();
+    let ne = 6 + img_globals.len();
     // Q_cc over (6 columns of e, image globals), column-major ne × ne, for every exposure.
     let q_exposure: Vec<Vec<f64>> = (0..n_exp)
         .map(|e| {
-            let idx = |a: usize| if a < 6 { 6 * e + a } else { img_cols[a - 6] };
-            let mut m = vec![0.0; ne * ne];
-            for b in 0..ne {
-                for a in 0..ne {
-                    m[b * ne + a] = camera[(idx(a), idx(b))];
-                }
-            }
+            let mut m = Vec::new();
+            camera.gather(m6, &[e], &img_globals, &mut m);
             m
         })
         .collect();

@@ -30,8 +30,8 @@ pub struct FlightDefaults {
 /// Parses the wire format; a syntax or type error names the pointer where it occurred.
 pub fn parse_document(bytes: &[u8]) -> Result<FlightDocument, FlightError> {
     super::shape::objects_only(bytes)?;
-    // Without path tracking first (a mission block's half million observations parse in
-    // two thirds of the time); only a refused document is parsed again to say where.
+    // Without path tracking first (a 1000-image block's 400k observations parse in little over
+    // half the time); only a refused document is parsed again to say where.
     let mut de = serde_json::Deserializer::from_slice(bytes);
     if let Ok(doc) = FlightDocument::deserialize(&mut de) {
         return Ok(doc);

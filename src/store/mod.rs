@@ -132,8 +132,6 @@ fn triple(r: &sqlx::sqlite::SqliteRow, names: [&str; 3]) -> Result<Option<[f64; 
 
 /// The statement that opens every write transaction.
 const BEGIN_WRITE: &str = "BEGIN IMMEDIATE";
-/// Rows a read may buffer ahead of its consumer (see `connect_pool`).
-const ROW_CHANNEL: usize = 4096;
 
 impl Store {
     /// Opens (creating if missing) the database at `url` and applies pending migrations.
@@ -184,10 +182,7 @@ impl Store {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(10))
-            // Rows cross from SQLite's worker thread in a bounded channel; sqlx's 50 makes a
-            // 3650-day read hand over (and wake a thread) every few rows.
-            .row_buffer_size(ROW_CHANNEL);
+            .busy_timeout(Duration::from_secs(10));
         // An in-memory database exists once per connection: keep it to one.
         let max = if in_memory { 1 } else { 8 };
         let pool = SqlitePoolOptions::new()
