@@ -35,7 +35,13 @@ impl Application {
         };
         let store = Store::open(&settings.database_url, options)
             .await
-            .with_context(|| format!("opening the database {}", settings.database_url))?;
+            .with_context(|| format!("opening the database {}", settings.database_url))?
+            .with_job_lease(settings.job_lease());
+        tracing::info!(
+            backend = store.backend_name(),
+            instance = store.instance(),
+            "store opened"
+        );
         let (requeued, failed) = store.requeue_orphans().await?;
         if requeued + failed > 0 {
             tracing::warn!(requeued, failed, "jobs left running by a previous process");
@@ -108,6 +114,11 @@ impl Application {
         let refresher = tokio::spawn(self.forecasts.clone().run(shutdown.clone()));
         let alerts = tokio::spawn(AlertDispatcher::new(self.store.clone()).run(shutdown.clone()));
         let workers = if self.settings.start_workers {
+            let notifications = self
+                .store
+                .clone()
+                .forward_job_notifications_owned(self.pool.waker(), shutdown.clone());
+            tokio::spawn(notifications);
             tokio::spawn(self.pool.run(shutdown.clone()))
         } else {
             tracing::warn!("start_workers = false: jobs are queued but not run by this process");

@@ -23,7 +23,8 @@ pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
 pub struct Settings {
     /// Address the HTTP API binds to.
     pub listen: SocketAddr,
-    /// `sqlite://path` (created on first start) or `sqlite::memory:`.
+    /// `sqlite://path` (created on first start), `sqlite::memory:`, or
+    /// `postgres://user:password@host/database` (an existing database; docs/scale-out.md).
     pub database_url: String,
     /// What start-up does about the database file.
     #[serde(default)]
@@ -56,6 +57,9 @@ pub struct Settings {
     pub drain_timeout_ms: u64,
     /// Idle workers look for new jobs at least this often (ms).
     pub poll_interval_ms: u64,
+    /// How long a running job stays its process's without a renewal (ms); renewed every
+    /// third of it.
+    pub job_lease_ms: u64,
     /// Attempts of a job whose failures are retryable (storage errors) before it fails.
     pub max_attempts: u32,
     /// Logs as JSON lines instead of human-readable text.
@@ -233,6 +237,12 @@ impl Settings {
         if self.max_attempts == 0 {
             return invalid("max_attempts", "must be > 0");
         }
+        if self.job_lease_ms < 300 {
+            return invalid(
+                "job_lease_ms",
+                "must be at least 300 (a renewal every third of it)",
+            );
+        }
         let sigmas = self
             .defaults
             .sigma_position_m
@@ -306,6 +316,10 @@ impl Settings {
 
     pub fn drain_timeout(&self) -> Duration {
         Duration::from_millis(self.drain_timeout_ms)
+    }
+
+    pub fn job_lease(&self) -> Duration {
+        Duration::from_millis(self.job_lease_ms)
     }
 
     pub fn poll_interval(&self) -> Duration {

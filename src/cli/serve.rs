@@ -17,7 +17,7 @@ pub struct ServeArgs {
     /// Listen address, over the configuration.
     #[arg(long, value_name = "ADDR")]
     pub listen: Option<SocketAddr>,
-    /// Database URL (`sqlite://PATH`), over the configuration.
+    /// Database URL (`sqlite://PATH` or `postgres://…`), over the configuration.
     #[arg(long, value_name = "URL")]
     pub database: Option<String>,
 }

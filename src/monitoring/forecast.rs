@@ -215,6 +215,9 @@ impl ForecastRefresher {
     /// benchmarks call it directly).
     pub async fn refresh_now(&self, installation: &str) -> Result<RefreshOutcome, StoreError> {
         let store = &self.inner.store;
+        // Instances on one database refresh an installation one at a time: read, compute and
+        // write must not interleave with another instance's.
+        let _exclusive = store.exclusive(&format!("forecast/{installation}")).await?;
         let Some(inputs) = load(store, installation, &self.inner.defaults).await? else {
             return Ok(RefreshOutcome::default());
         };

@@ -209,18 +209,14 @@ async fn results_from_before_the_day_records_are_filled_in_at_start() {
     let (store, _dir) = temp_store().await;
     store_days(&store, 3).await;
     let before = applied(&store).await;
-    let pool = store.sqlite().unwrap();
-    sqlx::query("delete from day_records")
-        .execute(pool)
-        .await
-        .unwrap();
+    store.execute_raw("delete from day_records").await.unwrap();
     assert!(applied(&store).await.is_empty());
     assert_eq!(store.backfill_day_records().await.unwrap(), 3);
     assert_eq!(store.backfill_day_records().await.unwrap(), 0);
     assert_eq!(applied(&store).await, before);
     // Records of another layout are not decoded as this one: rebuilt from their results.
-    sqlx::query("update day_records set format = format + 1")
-        .execute(pool)
+    store
+        .execute_raw("update day_records set format = format + 1")
         .await
         .unwrap();
     assert!(applied(&store).await.is_empty());

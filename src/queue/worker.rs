@@ -139,6 +139,7 @@ impl WorkerPool {
         let permits = Arc::new(Semaphore::new(workers));
         let in_flight: Arc<Mutex<HashSet<JobId>>> = Arc::default();
         let mut running = JoinSet::new();
+        let leases = tokio::spawn(self.clone().keep_leases(cancel.clone()));
         tracing::info!(workers = self.options.workers, "worker pool started");
         loop {
             while running.try_join_next().is_some() {}
@@ -194,6 +195,31 @@ impl WorkerPool {
             });
         }
         self.drain(running, in_flight).await;
+        leases.abort();
+    }
+
+    /// The heartbeat: renews the leases of this process's running jobs every
+    /// [`Store::lease_renewal`] and takes back jobs whose lease lapsed (an instance that died: on
+    /// PostgreSQL any live instance re-queues its jobs within a lease).
+    async fn keep_leases(self, cancel: CancellationToken) {
+        loop {
+            tokio::select! {
+                () = cancel.cancelled() => return,
+                () = tokio::time::sleep(self.store.lease_renewal()) => {}
+            }
+            if let Err(e) = self.store.renew_leases().await {
+                tracing::warn!(error = %e, "could not renew the job leases");
+                continue;
+            }
+            match self.store.requeue_expired().await {
+                Ok((0, 0)) => {}
+                Ok((requeued, failed)) => {
+                    tracing::warn!(requeued, failed, "jobs whose lease lapsed taken back");
+                    self.wake.notify_one();
+                }
+                Err(e) => tracing::warn!(error = %e, "could not take back lapsed jobs"),
+            }
+        }
     }
 
     async fn drain(&self, mut running: JoinSet<()>, in_flight: Arc<Mutex<HashSet<JobId>>>) {
@@ -524,6 +550,8 @@ mod tests {
         for _ in 0..2 {
             store.claim_job().await.unwrap().unwrap();
         }
+        // The process dies: its leases lapse.
+        store.lapse_leases().await.unwrap();
         assert_eq!(store.requeue_orphans().await.unwrap(), (2, 0));
         let running = Arc::new(std::sync::atomic::AtomicUsize::new(0));
         let beside_suspect = Arc::new(std::sync::atomic::AtomicUsize::new(0));

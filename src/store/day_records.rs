@@ -5,7 +5,8 @@
 
 use sqlx::Row;
 
-use super::{BEGIN_WRITE, Backend, Store, StoreError};
+use super::dialect::{WritePool, on_backend};
+use super::{Store, StoreError};
 use crate::adjust::AdjustmentResult;
 use crate::stability::{DayRecord, StabilityOptions};
 
@@ -31,21 +32,18 @@ pub fn encode_day_record(result: &AdjustmentResult) -> Result<Option<Vec<u8>>, S
         .transpose()
 }
 
-/// Writes the day record (as [`encode_day_record`] made it) of result `result`, in the
-/// caller's transaction.
-pub(super) async fn insert_day_record(
-    tx: &mut sqlx::SqliteConnection,
-    result: i64,
-    record: Option<&[u8]>,
-) -> Result<(), StoreError> {
-    sqlx::query("insert into day_records (result, format, record) values (?, ?, ?)")
-        .bind(result)
-        .bind(DAY_RECORD_FORMAT)
-        .bind(record)
-        .execute(tx)
-        .await?;
-    Ok(())
+/// Writes the day record (as [`encode_day_record`] made it) of result `$result` in the
+/// caller's transaction `$tx` (a macro: one text for both backends' connections).
+macro_rules! insert_day_record {
+    ($tx:expr, $result:expr, $record:expr) => {
+        sqlx::query("insert into day_records (result, format, record) values ($1, $2, $3)")
+            .bind($result)
+            .bind($crate::store::DAY_RECORD_FORMAT)
+            .bind($record)
+            .execute(&mut *$tx)
+    };
 }
+pub(super) use insert_day_record;
 
 fn encode(record: &DayRecord) -> Result<Vec<u8>, StoreError> {
     postcard::to_stdvec(record).map_err(|e| StoreError::corrupt("day record", e))
@@ -100,23 +98,25 @@ impl Store {
     /// The records of the latest result of every flight of the installation that has a
     /// boresight to monitor, in ingestion order: the report's read.
     pub async fn day_records(&self, installation: &str) -> Result<Vec<DayRecord>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        // One row holding every record back to back: ten years are one row through sqlx's
-        // worker instead of 3650, each with its own channel message and value copies. Both
-        // aggregates see the rows in the same order, so the flight ids put the records in
-        // ingestion order (an ORDER BY inside the aggregate would sort through a temporary
-        // b-tree). postcard knows where a record ends, so no separator is needed.
-        let (count, bytes, flights): (i64, Option<Vec<u8>>, Option<String>) = sqlx::query_as(
-            "select count(*), cast(group_concat(record, x'') as blob), group_concat(flight)
-             from current_day_records
-             where installation = ? and withdrawn = 0 and record is not null and format = ?",
-        )
-        .bind(installation)
-        .bind(DAY_RECORD_FORMAT)
-        .fetch_one(pool)
-        .await?;
-        let records = decode_concatenated(bytes.as_deref().unwrap_or_default(), count)?;
-        in_flight_order(records, flights.as_deref().unwrap_or_default())
+        on_backend!(self, |pool, sql| {
+            // One row holding every record back to back: ten years are one row through sqlx's
+            // worker instead of 3650, each with its own channel message and value copies. Both
+            // aggregates see the rows in the same order, so the flight ids put the records in
+            // ingestion order (an ORDER BY inside the aggregate would sort through a temporary
+            // b-tree). postcard knows where a record ends, so no separator is needed.
+            let (count, bytes, flights): (i64, Option<Vec<u8>>, Option<String>) =
+                sqlx::query_as(sqlx::AssertSqlSafe(format!(
+                    "select count(*), {}, {} from current_day_records
+                 where installation = $1 and withdrawn = 0 and record is not null and format = $2",
+                    sql.concat_bytes, sql.concat_ids
+                )))
+                .bind(installation)
+                .bind(DAY_RECORD_FORMAT)
+                .fetch_one(pool)
+                .await?;
+            let records = decode_concatenated(bytes.as_deref().unwrap_or_default(), count)?;
+            in_flight_order(records, flights.as_deref().unwrap_or_default())
+        })
     }
 
     /// The same records with their result ids (the forecast refresher's read).
@@ -124,38 +124,41 @@ impl Store {
         &self,
         installation: &str,
     ) -> Result<Vec<StoredDayRecord>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        // The latest result's record of every flight, kept current by triggers (migration
-        // 0007); withdrawn flights are out of every statistic (migration 0005).
-        let rows: Vec<(i64, Vec<u8>)> = sqlx::query_as(
-            "select result, record from current_day_records
-             where installation = ? and withdrawn = 0 and record is not null and format = ?
+        on_backend!(self, |pool, sql| {
+            // The latest result's record of every flight, kept current by triggers (migration
+            // 0007); withdrawn flights are out of every statistic (migration 0005).
+            let rows: Vec<(i64, Vec<u8>)> = sqlx::query_as(
+                "select result, record from current_day_records
+             where installation = $1 and withdrawn = 0 and record is not null and format = $2
              order by flight",
-        )
-        .bind(installation)
-        .bind(DAY_RECORD_FORMAT)
-        .fetch_all(pool)
-        .await?;
-        rows.into_iter()
-            .map(|(result, bytes)| {
-                Ok(StoredDayRecord {
-                    result,
-                    record: decode(&bytes)?,
+            )
+            .bind(installation)
+            .bind(DAY_RECORD_FORMAT)
+            .fetch_all(pool)
+            .await?;
+            rows.into_iter()
+                .map(|(result, bytes)| {
+                    Ok(StoredDayRecord {
+                        result,
+                        record: decode(&bytes)?,
+                    })
                 })
-            })
-            .collect()
+                .collect()
+        })
     }
 
     /// The version of everything the installation's stability report depends on (moved by
     /// triggers on every write, migration 0003); 0 before the first.
     pub async fn stability_version(&self, installation: &str) -> Result<i64, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let version: Option<i64> =
-            sqlx::query_scalar("select version from stability_versions where installation = ?")
-                .bind(installation)
-                .fetch_optional(pool)
-                .await?;
-        Ok(version.unwrap_or(0))
+        on_backend!(self, |pool, sql| {
+            let version: Option<i64> = sqlx::query_scalar(
+                "select version from stability_versions where installation = $1",
+            )
+            .bind(installation)
+            .fetch_optional(pool)
+            .await?;
+            Ok(version.unwrap_or(0))
+        })
     }
 
     /// The posted documents the given results were computed from, as `(result, document)`.
@@ -163,41 +166,44 @@ impl Store {
         &self,
         results: &[i64],
     ) -> Result<Vec<(i64, Vec<u8>)>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let mut out = Vec::with_capacity(results.len());
-        // One statement per chunk: SQLite caps the bound parameters.
-        for chunk in results.chunks(256) {
-            let marks = vec!["?"; chunk.len()].join(", ");
-            let sql = format!(
-                "select r.id, f.document from results r join flights f on f.id = r.flight
+        on_backend!(self, |pool, sql| {
+            let mut out = Vec::with_capacity(results.len());
+            // One statement per chunk: SQLite caps the bound parameters.
+            for chunk in results.chunks(256) {
+                let marks: Vec<String> = (1..=chunk.len()).map(|i| format!("${i}")).collect();
+                let marks = marks.join(", ");
+                let sql = format!(
+                    "select r.id, f.document from results r join flights f on f.id = r.flight
                  where r.id in ({marks})"
-            );
-            let mut query = sqlx::query(sqlx::AssertSqlSafe(sql));
-            for id in chunk {
-                query = query.bind(id);
+                );
+                let mut query = sqlx::query(sqlx::AssertSqlSafe(sql));
+                for id in chunk {
+                    query = query.bind(id);
+                }
+                for row in query.fetch_all(pool).await? {
+                    out.push((row.try_get("id")?, row.try_get("document")?));
+                }
             }
-            for row in query.fetch_all(pool).await? {
-                out.push((row.try_get("id")?, row.try_get("document")?));
-            }
-        }
-        Ok(out)
+            Ok(out)
+        })
     }
 
     /// Replaces the records of existing results (the refresher writing forecasts into them), in
     /// one transaction.
     pub async fn update_day_records(&self, rows: &[StoredDayRecord]) -> Result<(), StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        for row in rows {
-            sqlx::query("update day_records set record = ?, format = ? where result = ?")
-                .bind(encode(&row.record)?)
-                .bind(DAY_RECORD_FORMAT)
-                .bind(row.result)
-                .execute(&mut *tx)
-                .await?;
-        }
-        tx.commit().await?;
-        Ok(())
+        on_backend!(self, |pool, sql| {
+            let mut tx = pool.begin_write().await?;
+            for row in rows {
+                sqlx::query("update day_records set record = $1, format = $2 where result = $3")
+                    .bind(encode(&row.record)?)
+                    .bind(DAY_RECORD_FORMAT)
+                    .bind(row.result)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            tx.commit().await?;
+            Ok(())
+        })
     }
 
     /// Writes the day record of every result that has none in the current format (results
@@ -205,36 +211,37 @@ impl Store {
     /// forecasts go with them, the refresher computes them again). Returns the rows written; a
     /// result that no longer decodes gets a null record and a warning.
     pub async fn backfill_day_records(&self) -> Result<usize, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        sqlx::query("delete from day_records where format <> ?")
-            .bind(DAY_RECORD_FORMAT)
-            .execute(pool)
-            .await?;
-        let mut filled = 0;
-        loop {
-            let rows: Vec<(i64, String)> = sqlx::query_as(
+        on_backend!(self, |pool, sql| {
+            sqlx::query("delete from day_records where format <> $1")
+                .bind(DAY_RECORD_FORMAT)
+                .execute(pool)
+                .await?;
+            let mut filled = 0;
+            loop {
+                let rows: Vec<(i64, String)> = sqlx::query_as(
                 "select r.id, r.result from results r left join day_records k on k.result = r.id
                  where k.result is null order by r.id limit 200",
             )
             .fetch_all(pool)
             .await?;
-            if rows.is_empty() {
-                return Ok(filled);
+                if rows.is_empty() {
+                    return Ok(filled);
+                }
+                let mut tx = pool.begin_write().await?;
+                for (id, text) in &rows {
+                    let record = match serde_json::from_str::<AdjustmentResult>(text) {
+                        Ok(result) => encode_day_record(&result)?,
+                        Err(e) => {
+                            tracing::warn!(result = id, error = %e, "stored result does not decode; no day record");
+                            None
+                        }
+                    };
+                    insert_day_record!(tx, *id, record.as_deref()).await?;
+                }
+                tx.commit().await?;
+                filled += rows.len();
             }
-            let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-            for (id, text) in &rows {
-                let record = match serde_json::from_str::<AdjustmentResult>(text) {
-                    Ok(result) => encode_day_record(&result)?,
-                    Err(e) => {
-                        tracing::warn!(result = id, error = %e, "stored result does not decode; no day record");
-                        None
-                    }
-                };
-                insert_day_record(&mut tx, *id, record.as_deref()).await?;
-            }
-            tx.commit().await?;
-            filled += rows.len();
-        }
+        })
     }
 }
 
@@ -298,7 +305,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let url = format!("sqlite://{}", dir.path().join("t.sqlite3").display());
         let store = Store::connect(&url).await.unwrap();
-        let Backend::Sqlite(pool) = &store.backend;
+        let pool = store.sqlite().unwrap();
         let exec = |sql: String| async move {
             sqlx::query(sqlx::AssertSqlSafe(sql))
                 .execute(pool)
@@ -328,7 +335,7 @@ mod tests {
         };
         let write = |id: i64, r: DayRecord| async move {
             let mut tx = pool.begin().await.unwrap();
-            insert_day_record(&mut tx, id, Some(&encode(&r).unwrap()))
+            insert_day_record!(tx, id, Some(&encode(&r).unwrap()))
                 .await
                 .unwrap();
             tx.commit().await.unwrap();

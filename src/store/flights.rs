@@ -4,8 +4,9 @@ use chrono::NaiveDate;
 use serde::Serialize;
 use sqlx::Row;
 
+use super::dialect::{WritePool, on_backend};
 use super::jobs::JobId;
-use super::{BEGIN_WRITE, Backend, Store, StoreError};
+use super::{Store, StoreError};
 use crate::flight::AdjustmentDocument;
 
 /// A validated flight ready to store.
@@ -71,29 +72,30 @@ pub struct StoredFlight {
     pub document: Vec<u8>,
 }
 
-async fn queued_count(conn: &mut sqlx::SqliteConnection) -> Result<i64, StoreError> {
-    Ok(
-        sqlx::query_scalar("select count(*) from jobs where state = 'queued'")
-            .fetch_one(conn)
-            .await?,
-    )
+/// The jobs waiting in the queue, read in the caller's transaction `$conn`.
+macro_rules! queued_count {
+    ($conn:expr) => {
+        sqlx::query_scalar::<_, i64>("select count(*) from jobs where state = 'queued'")
+            .fetch_one(&mut *$conn)
+    };
 }
 
-async fn insert_job(
-    conn: &mut sqlx::SqliteConnection,
-    flight: i64,
-    max_attempts: u32,
-    options_override: Option<&str>,
-) -> Result<JobId, StoreError> {
-    let id: i64 = sqlx::query_scalar(
-        "insert into jobs (flight, max_attempts, options_override) values (?, ?, ?) returning id",
-    )
-    .bind(flight)
-    .bind(i64::from(max_attempts))
-    .bind(options_override)
-    .fetch_one(conn)
-    .await?;
-    Ok(JobId(id))
+/// Queues a job for flight row `$flight` in the caller's transaction `$conn`; its id.
+macro_rules! insert_job {
+    ($conn:expr, $flight:expr, $max_attempts:expr, $options_override:expr) => {
+        async {
+            let id: i64 = sqlx::query_scalar(
+                "insert into jobs (flight, max_attempts, options_override)
+                 values ($1, $2, $3) returning id",
+            )
+            .bind($flight)
+            .bind(i64::from($max_attempts))
+            .bind($options_override)
+            .fetch_one(&mut *$conn)
+            .await?;
+            Ok::<_, StoreError>(JobId(id))
+        }
+    };
 }
 
 /// A document's canonical form for idempotency: parsed, object keys sorted, numbers as
@@ -164,96 +166,102 @@ impl Store {
         queue_bound: u64,
         max_attempts: u32,
     ) -> Result<IngestOutcome, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        let existing = sqlx::query(
-            "select f.sha256, (select max(j.id) from jobs j where j.flight = f.id) as job
-             from flights f where f.installation = ? and f.flight_id = ?",
-        )
-        .bind(flight.installation)
-        .bind(flight.flight_id)
-        .fetch_optional(&mut *tx)
-        .await?;
-        if let Some(row) = existing {
-            let sha: String = row.try_get("sha256")?;
-            let job: i64 = row.try_get("job")?;
-            if sha == flight.sha256 {
-                return Ok(IngestOutcome::Repeat(JobId(job)));
-            }
-            // Other bytes: the same document re-indented or with its keys reordered is still
-            // a repeat. Only this rare path reads the stored document back.
-            let stored: Vec<u8> = sqlx::query_scalar(
-                "select document from flights where installation = ? and flight_id = ?",
+        on_backend!(self, |pool, sql| {
+            let mut tx = pool.begin_write().await?;
+            let existing = sqlx::query(
+                "select f.sha256, (select max(j.id) from jobs j where j.flight = f.id) as job
+             from flights f where f.installation = $1 and f.flight_id = $2",
             )
             .bind(flight.installation)
             .bind(flight.flight_id)
-            .fetch_one(&mut *tx)
+            .fetch_optional(&mut *tx)
             .await?;
-            drop(tx);
-            let posted = flight.document.to_vec();
-            let same = tokio::task::spawn_blocking(move || {
-                canonical_json(&stored).is_some_and(|c| Some(c) == canonical_json(&posted))
-            })
-            .await
-            .unwrap_or(false);
-            if same {
-                return Ok(IngestOutcome::Repeat(JobId(job)));
+            if let Some(row) = existing {
+                let sha: String = row.try_get("sha256")?;
+                let job: i64 = row.try_get("job")?;
+                if sha == flight.sha256 {
+                    return Ok(IngestOutcome::Repeat(JobId(job)));
+                }
+                // Other bytes: the same document re-indented or with its keys reordered is still
+                // a repeat. Only this rare path reads the stored document back.
+                let stored: Vec<u8> = sqlx::query_scalar(
+                    "select document from flights where installation = $1 and flight_id = $2",
+                )
+                .bind(flight.installation)
+                .bind(flight.flight_id)
+                .fetch_one(&mut *tx)
+                .await?;
+                drop(tx);
+                let posted = flight.document.to_vec();
+                let same = tokio::task::spawn_blocking(move || {
+                    canonical_json(&stored).is_some_and(|c| Some(c) == canonical_json(&posted))
+                })
+                .await
+                .unwrap_or(false);
+                if same {
+                    return Ok(IngestOutcome::Repeat(JobId(job)));
+                }
+                return Ok(IngestOutcome::Conflict {
+                    existing_sha256: sha,
+                });
             }
-            return Ok(IngestOutcome::Conflict {
-                existing_sha256: sha,
-            });
-        }
-        let queued = queued_count(&mut tx).await?;
-        if queued >= i64::try_from(queue_bound).unwrap_or(i64::MAX) {
-            return Ok(IngestOutcome::QueueFull { queued });
-        }
-        sqlx::query("insert into installations (name) values (?) on conflict (name) do nothing")
+            let queued = queued_count!(tx).await?;
+            if queued >= i64::try_from(queue_bound).unwrap_or(i64::MAX) {
+                return Ok(IngestOutcome::QueueFull { queued });
+            }
+            sqlx::query(
+                "insert into installations (name) values ($1) on conflict (name) do nothing",
+            )
             .bind(flight.installation)
             .execute(&mut *tx)
             .await?;
-        let row_id: i64 = sqlx::query_scalar(
-            "insert into flights (installation, flight_id, day, angle_unit, document, sha256)
-             values (?, ?, ?, ?, ?, ?) returning id",
-        )
-        .bind(flight.installation)
-        .bind(flight.flight_id)
-        .bind(flight.day.to_string())
-        .bind(flight.angle_unit)
-        .bind(flight.document)
-        .bind(flight.sha256)
-        .fetch_one(&mut *tx)
-        .await?;
-        super::sources::insert(&mut tx, row_id, sources).await?;
-        if let Some(earlier) = supersedes {
-            use super::withdrawals::{record, standing};
-            let Some(old) = standing(&mut tx, flight.installation, earlier.flight_id).await? else {
-                return Ok(IngestOutcome::UnknownSuperseded);
-            };
-            if old.withdrawn {
-                return Ok(IngestOutcome::SupersededWithdrawn {
-                    superseded_by: old.superseded_by,
-                });
-            }
-            let reason = format!(
-                "superseded by flight {} (a corrected document posted with supersedes)",
-                flight.flight_id
-            );
-            record(
-                &mut tx,
-                old.flight,
-                true,
-                &reason,
-                Some(flight.flight_id),
-                earlier.actor,
+            let row_id: i64 = sqlx::query_scalar(
+                "insert into flights (installation, flight_id, day, angle_unit, document, sha256)
+             values ($1, $2, $3, $4, $5, $6) returning id",
             )
+            .bind(flight.installation)
+            .bind(flight.flight_id)
+            .bind(flight.day.to_string())
+            .bind(flight.angle_unit)
+            .bind(flight.document)
+            .bind(flight.sha256)
+            .fetch_one(&mut *tx)
             .await?;
-        }
-        let job = insert_job(&mut tx, row_id, max_attempts, None).await?;
-        // Acknowledge only what lands in the file a restart opens.
-        self.check_file()?;
-        self.faults.check(super::faults::FaultPoint::Ingest)?;
-        tx.commit().await?;
-        Ok(IngestOutcome::Queued(job))
+            super::sources::insert_sources!(tx, row_id, sources).await?;
+            if let Some(earlier) = supersedes {
+                use super::withdrawals::{record_withdrawal, standing};
+                let Some(old) = standing!(tx, flight.installation, earlier.flight_id).await? else {
+                    return Ok(IngestOutcome::UnknownSuperseded);
+                };
+                if old.withdrawn {
+                    return Ok(IngestOutcome::SupersededWithdrawn {
+                        superseded_by: old.superseded_by,
+                    });
+                }
+                let reason = format!(
+                    "superseded by flight {} (a corrected document posted with supersedes)",
+                    flight.flight_id
+                );
+                record_withdrawal!(
+                    tx,
+                    old.flight,
+                    true,
+                    &reason,
+                    Some(flight.flight_id),
+                    earlier.actor,
+                )
+                .await?;
+            }
+            let job = insert_job!(tx, row_id, max_attempts, None::<&str>).await?;
+            if let Some(notify) = sql.notify_jobs {
+                sqlx::query(notify).execute(&mut *tx).await?;
+            }
+            // Acknowledge only what lands in the file a restart opens.
+            self.check_file()?;
+            self.faults.check(super::faults::FaultPoint::Ingest)?;
+            tx.commit().await?;
+            Ok(IngestOutcome::Queued(job))
+        })
     }
 
     /// Queues another adjustment of a stored flight, `options` winning over the document's
@@ -266,28 +274,33 @@ impl Store {
         queue_bound: u64,
         max_attempts: u32,
     ) -> Result<IngestOutcome, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let options = options
-            .map(serde_json::to_string)
-            .transpose()
-            .map_err(|e| StoreError::corrupt("rerun options", e))?;
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        let row_id: Option<i64> =
-            sqlx::query_scalar("select id from flights where installation = ? and flight_id = ?")
-                .bind(installation)
-                .bind(flight_id)
-                .fetch_optional(&mut *tx)
-                .await?;
-        let Some(row_id) = row_id else {
-            return Ok(IngestOutcome::UnknownFlight);
-        };
-        let queued = queued_count(&mut tx).await?;
-        if queued >= i64::try_from(queue_bound).unwrap_or(i64::MAX) {
-            return Ok(IngestOutcome::QueueFull { queued });
-        }
-        let job = insert_job(&mut tx, row_id, max_attempts, options.as_deref()).await?;
-        tx.commit().await?;
-        Ok(IngestOutcome::Queued(job))
+        on_backend!(self, |pool, sql| {
+            let options = options
+                .map(serde_json::to_string)
+                .transpose()
+                .map_err(|e| StoreError::corrupt("rerun options", e))?;
+            let mut tx = pool.begin_write().await?;
+            let row_id: Option<i64> = sqlx::query_scalar(
+                "select id from flights where installation = $1 and flight_id = $2",
+            )
+            .bind(installation)
+            .bind(flight_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+            let Some(row_id) = row_id else {
+                return Ok(IngestOutcome::UnknownFlight);
+            };
+            let queued = queued_count!(tx).await?;
+            if queued >= i64::try_from(queue_bound).unwrap_or(i64::MAX) {
+                return Ok(IngestOutcome::QueueFull { queued });
+            }
+            let job = insert_job!(tx, row_id, max_attempts, options.as_deref()).await?;
+            if let Some(notify) = sql.notify_jobs {
+                sqlx::query(notify).execute(&mut *tx).await?;
+            }
+            tx.commit().await?;
+            Ok(IngestOutcome::Queued(job))
+        })
     }
 
     /// Flights of `installation` with `from <= day <= to` (either bound optional), by day.
@@ -297,36 +310,37 @@ impl Store {
         from: Option<NaiveDate>,
         to: Option<NaiveDate>,
     ) -> Result<Vec<FlightSummary>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let rows = sqlx::query(
-            "select f.flight_id, f.day, f.angle_unit, f.sha256, f.received_at,
+        on_backend!(self, |pool, sql| {
+            let rows = sqlx::query(
+                "select f.flight_id, f.day, f.angle_unit, f.sha256, f.received_at,
                     j.id as latest_job, j.state as latest_state,
                     (select count(*) from jobs c where c.flight = f.id) as jobs
              from flights f
              left join jobs j on j.id = (select max(id) from jobs where flight = f.id)
-             where f.installation = ?1
-               and (?2 is null or f.day >= ?2) and (?3 is null or f.day <= ?3)
+             where f.installation = $1
+               and ($2 is null or f.day >= $2) and ($3 is null or f.day <= $3)
              order by f.day, f.flight_id",
-        )
-        .bind(installation)
-        .bind(from.map(|d| d.to_string()))
-        .bind(to.map(|d| d.to_string()))
-        .fetch_all(pool)
-        .await?;
-        rows.iter()
-            .map(|r| {
-                Ok(FlightSummary {
-                    flight_id: r.try_get("flight_id")?,
-                    day: r.try_get("day")?,
-                    angle_unit: r.try_get("angle_unit")?,
-                    sha256: r.try_get("sha256")?,
-                    received_at: r.try_get("received_at")?,
-                    latest_job: r.try_get("latest_job")?,
-                    latest_state: r.try_get("latest_state")?,
-                    jobs: r.try_get("jobs")?,
+            )
+            .bind(installation)
+            .bind(from.map(|d| d.to_string()))
+            .bind(to.map(|d| d.to_string()))
+            .fetch_all(pool)
+            .await?;
+            rows.iter()
+                .map(|r| {
+                    Ok(FlightSummary {
+                        flight_id: r.try_get("flight_id")?,
+                        day: r.try_get("day")?,
+                        angle_unit: r.try_get("angle_unit")?,
+                        sha256: r.try_get("sha256")?,
+                        received_at: r.try_get("received_at")?,
+                        latest_job: r.try_get("latest_job")?,
+                        latest_state: r.try_get("latest_state")?,
+                        jobs: r.try_get("jobs")?,
+                    })
                 })
-            })
-            .collect()
+                .collect()
+        })
     }
 
     /// The document of a stored flight, byte for byte.
@@ -335,22 +349,24 @@ impl Store {
         installation: &str,
         flight_id: &str,
     ) -> Result<Option<Vec<u8>>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        Ok(sqlx::query_scalar(
-            "select document from flights where installation = ? and flight_id = ?",
-        )
-        .bind(installation)
-        .bind(flight_id)
-        .fetch_optional(pool)
-        .await?)
+        on_backend!(self, |pool, sql| {
+            Ok(sqlx::query_scalar(
+                "select document from flights where installation = $1 and flight_id = $2",
+            )
+            .bind(installation)
+            .bind(flight_id)
+            .fetch_optional(pool)
+            .await?)
+        })
     }
 
     /// Total flights stored (all installations).
     pub async fn count_flights(&self) -> Result<i64, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        Ok(sqlx::query_scalar("select count(*) from flights")
-            .fetch_one(pool)
-            .await?)
+        on_backend!(self, |pool, sql| {
+            Ok(sqlx::query_scalar("select count(*) from flights")
+                .fetch_one(pool)
+                .await?)
+        })
     }
 }
 
@@ -470,7 +486,12 @@ pub(crate) mod tests {
             .await
             .unwrap_err();
         assert!(e.is_retryable() && e.to_string().contains("deleted"), "{e}");
-        assert_eq!(store.count_flights().await.unwrap(), 0, "rolled back");
+        // Nothing landed: the handle's connection sees no flight, and a connection the pool
+        // opens afresh finds a new, empty file (no tables).
+        match store.count_flights().await {
+            Ok(n) => assert_eq!(n, 0, "rolled back"),
+            Err(e) => assert!(e.to_string().contains("no such table"), "{e}"),
+        }
         assert!(store.ready().await.is_err());
     }
 

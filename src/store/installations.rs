@@ -3,7 +3,8 @@
 use serde::{Deserialize, Serialize};
 use sqlx::Row;
 
-use super::{BEGIN_WRITE, Backend, Store, StoreError};
+use super::dialect::{StoreRow, WritePool, on_backend};
+use super::{Store, StoreError};
 use crate::flight::{
     AdjustmentDocument, AngleUnit, CameraDocument, FlightDefaults, FrameDocument, PriorSigmas,
     merge_adjustment,
@@ -116,16 +117,16 @@ const SELECT: &str = "select name, settings, created_at, updated_at,
          where h.installation = i.name) as settings_revision
     from installations i";
 
-fn decode(row: &sqlx::sqlite::SqliteRow) -> Result<Installation, StoreError> {
-    let settings: String = row.try_get("settings")?;
+fn decode(row: &impl StoreRow) -> Result<Installation, StoreError> {
+    let settings: String = row.col("settings")?;
     Ok(Installation {
-        name: row.try_get("name")?,
+        name: row.col("name")?,
         settings: serde_json::from_str(&settings)
             .map_err(|e| StoreError::corrupt("installation settings", e))?,
-        settings_revision: row.try_get("settings_revision")?,
-        created_at: row.try_get("created_at")?,
-        updated_at: row.try_get("updated_at")?,
-        flights: row.try_get("flights")?,
+        settings_revision: row.col("settings_revision")?,
+        created_at: row.col("created_at")?,
+        updated_at: row.col("updated_at")?,
+        flights: row.col("flights")?,
     })
 }
 
@@ -147,96 +148,101 @@ impl Store {
         settings: &InstallationSettings,
         changed_by: &str,
     ) -> Result<Installation, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        if settings.supersedes.as_deref() == Some(name) {
-            return Err(StoreError::Constraint(
-                "an installation cannot supersede itself".into(),
-            ));
-        }
-        let json = serde_json::to_string(settings)
-            .map_err(|e| StoreError::corrupt("installation settings", e))?;
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        if let Some(previous) = &settings.supersedes {
-            let exists: Option<i64> =
-                sqlx::query_scalar("select 1 from installations where name = ?")
-                    .bind(previous)
-                    .fetch_optional(&mut *tx)
-                    .await?;
-            if exists.is_none() {
-                return Err(StoreError::Constraint(format!(
-                    "supersedes: no installation {previous:?}"
-                )));
+        on_backend!(self, |pool, sql| {
+            if settings.supersedes.as_deref() == Some(name) {
+                return Err(StoreError::Constraint(
+                    "an installation cannot supersede itself".into(),
+                ));
             }
-        }
-        sqlx::query(
-            "insert into installations (name, description, settings, supersedes) values (?, ?, ?, ?)
+            let json = serde_json::to_string(settings)
+                .map_err(|e| StoreError::corrupt("installation settings", e))?;
+            let mut tx = pool.begin_write().await?;
+            if let Some(previous) = &settings.supersedes {
+                let exists: Option<i32> =
+                    sqlx::query_scalar("select 1 from installations where name = $1")
+                        .bind(previous)
+                        .fetch_optional(&mut *tx)
+                        .await?;
+                if exists.is_none() {
+                    return Err(StoreError::Constraint(format!(
+                        "supersedes: no installation {previous:?}"
+                    )));
+                }
+            }
+            sqlx::query(sqlx::AssertSqlSafe(format!(
+            "insert into installations (name, description, settings, supersedes) values ($1, $2, $3, $4)
              on conflict (name) do update set description = excluded.description,
                  settings = excluded.settings, supersedes = excluded.supersedes,
-                 updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
-        )
+                 updated_at = {}",
+            sql.now
+        )))
         .bind(name)
         .bind(&settings.description)
         .bind(&json)
         .bind(&settings.supersedes)
         .execute(&mut *tx)
         .await?;
-        sqlx::query(
+            sqlx::query(
             "insert into installation_settings_history (installation, revision, settings, changed_by)
-             select ?1, coalesce(max(revision), 0) + 1, ?2, ?3
-             from installation_settings_history where installation = ?1",
+             select $1, coalesce(max(revision), 0) + 1, $2, $3
+             from installation_settings_history where installation = $1",
         )
         .bind(name)
         .bind(&json)
         .bind(changed_by)
         .execute(&mut *tx)
         .await?;
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} where name = ?")))
-            .bind(name)
-            .fetch_one(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        decode(&row)
+            let row = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} where name = $1")))
+                .bind(name)
+                .fetch_one(&mut *tx)
+                .await?;
+            tx.commit().await?;
+            decode(&row)
+        })
     }
 
     pub async fn get_installation(&self, name: &str) -> Result<Option<Installation>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} where name = ?")))
-            .bind(name)
-            .fetch_optional(pool)
-            .await?;
-        row.as_ref().map(decode).transpose()
+        on_backend!(self, |pool, sql| {
+            let row = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} where name = $1")))
+                .bind(name)
+                .fetch_optional(pool)
+                .await?;
+            row.as_ref().map(decode).transpose()
+        })
     }
 
     /// Every version of the settings of `name`, oldest first (empty where never put).
     pub async fn settings_history(&self, name: &str) -> Result<Vec<SettingsRevision>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let rows = sqlx::query(
+        on_backend!(self, |pool, sql| {
+            let rows = sqlx::query(
             "select revision, settings, changed_by, changed_at from installation_settings_history
-             where installation = ? order by revision",
+             where installation = $1 order by revision",
         )
         .bind(name)
         .fetch_all(pool)
         .await?;
-        rows.iter()
-            .map(|r| {
-                let settings: String = r.try_get("settings")?;
-                Ok(SettingsRevision {
-                    revision: r.try_get("revision")?,
-                    settings: serde_json::from_str(&settings)
-                        .map_err(|e| StoreError::corrupt("installation settings", e))?,
-                    changed_by: r.try_get("changed_by")?,
-                    changed_at: r.try_get("changed_at")?,
+            rows.iter()
+                .map(|r| {
+                    let settings: String = r.try_get("settings")?;
+                    Ok(SettingsRevision {
+                        revision: r.try_get("revision")?,
+                        settings: serde_json::from_str(&settings)
+                            .map_err(|e| StoreError::corrupt("installation settings", e))?,
+                        changed_by: r.try_get("changed_by")?,
+                        changed_at: r.try_get("changed_at")?,
+                    })
                 })
-            })
-            .collect()
+                .collect()
+        })
     }
 
     pub async fn list_installations(&self) -> Result<Vec<Installation>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} order by name")))
-            .fetch_all(pool)
-            .await?;
-        rows.iter().map(decode).collect()
+        on_backend!(self, |pool, sql| {
+            let rows = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} order by name")))
+                .fetch_all(pool)
+                .await?;
+            rows.iter().map(decode).collect()
+        })
     }
 }
 

@@ -1,10 +1,10 @@
 //! Persistence behind one interface, [`Store`]: installations, flights, jobs, results.
 //!
-//! The backend is an enum so that a PostgreSQL pool can follow without touching the handlers
-//! or the queue: every method opens with `let Backend::Sqlite(pool) = &self.backend;`, which
-//! turns into a non-exhaustive-pattern error at each place a second backend must be served.
-//! SQL is checked at run time (`sqlx::query`) to keep builds offline; each query is exercised
-//! by the tests below on a real SQLite file.
+//! The backend is an enum: SQLite (the embedded default) or PostgreSQL (issue 13: several
+//! instances on one database). A method's body is written once and compiled for each pool by
+//! [`dialect::on_backend!`]; the little SQL that differs is in [`dialect`]. SQL is checked at run
+//! time (`sqlx::query`) to keep builds offline; each query is exercised by the tests on a real
+//! SQLite file and, where `POSTGRES_TEST_URL` names a server, on PostgreSQL.
 //!
 //! SQLite runs in WAL mode with `synchronous=FULL` (an acknowledged write survives power
 //! loss), foreign keys on and a busy timeout; writes run in `BEGIN IMMEDIATE` transactions,
@@ -14,8 +14,13 @@
 //! inode) is recorded at start-up and checked by the readiness probe and before an ingest is
 //! acknowledged, so a deleted or replaced file answers 503 instead of swallowing flights; a
 //! marker beside it ([`identity`]) keeps a restart from silently creating an empty database.
+//!
+//! PostgreSQL: migrations `migrations/postgres/`, applied under sqlx's advisory lock (two
+//! instances starting together do not race); write transactions serialised by an advisory
+//! lock ([`dialect::WritePool`]); jobs claimed with `FOR UPDATE SKIP LOCKED` under a lease.
 
 mod day_records;
+pub(crate) mod dialect;
 pub mod faults;
 pub(crate) mod flights;
 pub mod identity;
@@ -33,17 +38,24 @@ use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use sqlx::SqlitePool;
+use sqlx::postgres::{PgConnectOptions, PgDatabaseError, PgPoolOptions};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{PgPool, SqlitePool};
+
+use dialect::{StoreRow, WritePool, on_backend};
 
 pub use day_records::{DAY_RECORD_FORMAT, StoredDayRecord, encode_day_record};
 pub use flights::{FlightSummary, IngestOutcome, NewFlight, StoredFlight, Supersession};
 pub use installations::{Installation, InstallationSettings, PriorSettings, SettingsRevision};
-pub use jobs::{ClaimedJob, JobId, JobState, JobView, QueueCounts};
+pub use jobs::{ClaimedJob, JOB_LEASE, JobId, JobState, JobView, QueueCounts};
 pub use results::{ResultColumns, ResultSummary};
 
-/// The migrations in `migrations/`, compiled in.
-pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
+/// The SQLite migrations, `migrations/sqlite/`, compiled in.
+pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/sqlite");
+
+/// The PostgreSQL migrations, `migrations/postgres/`, compiled in: the same schema, one set
+/// per backend because their DDL differs (identity columns, trigger functions).
+pub static PG_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/postgres");
 
 /// Why the store failed.
 #[derive(Debug, thiserror::Error)]
@@ -78,6 +90,9 @@ impl StoreError {
             Self::Database(e) => match e {
                 sqlx::Error::Io(_) | sqlx::Error::PoolTimedOut | sqlx::Error::PoolClosed => true,
                 sqlx::Error::Database(db) => {
+                    if let Some(pg) = db.try_downcast_ref::<PgDatabaseError>() {
+                        return pg_retryable(pg.code());
+                    }
                     // SQLITE_BUSY (5), SQLITE_LOCKED (6), SQLITE_READONLY (8), SQLITE_IOERR
                     // (10), SQLITE_FULL (13), SQLITE_CANTOPEN (14), and their extended codes.
                     let code = db.code().and_then(|c| c.parse::<i32>().ok()).unwrap_or(0);
@@ -90,7 +105,7 @@ impl StoreError {
         }
     }
 
-    fn corrupt(what: &'static str, e: impl std::fmt::Display) -> Self {
+    pub(crate) fn corrupt(what: &'static str, e: impl std::fmt::Display) -> Self {
         Self::Corrupt {
             what,
             message: e.to_string(),
@@ -98,9 +113,19 @@ impl StoreError {
     }
 }
 
+/// Whether a PostgreSQL error (SQLSTATE) is the server's or the network's passing fault:
+/// serialisation failures and deadlocks (class 40), connection loss (08), insufficient
+/// resources such as a full disk (53), operator intervention such as a shutdown or a failover
+/// (57), a lock not available (55P03), a read-only standby (25006).
+fn pg_retryable(sqlstate: &str) -> bool {
+    matches!(sqlstate.get(..2), Some("40" | "08" | "53" | "57"))
+        || matches!(sqlstate, "55P03" | "25006")
+}
+
 #[derive(Debug, Clone)]
-enum Backend {
+pub(crate) enum Backend {
     Sqlite(SqlitePool),
+    Postgres(PgPool),
 }
 
 /// The one handle to persistence, cheap to clone (a pool inside).
@@ -110,6 +135,29 @@ pub struct Store {
     /// The database file as opened (`None` in memory).
     file: Option<Arc<identity::FileIdentity>>,
     faults: Arc<faults::FaultInjector>,
+    /// This process's name on the job leases it holds (`host:pid:random`), unique per start.
+    instance: Arc<str>,
+    /// How long a claimed job stays this process's without a renewal.
+    lease: Duration,
+}
+
+/// A name for this process's leases: host and pid for the operator reading `jobs`, a random
+/// part so that a restarted process with the same pid is another owner.
+fn instance_name() -> Arc<str> {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "localhost".into());
+    let random = uuid::Uuid::new_v4().simple().to_string();
+    format!("{host}:{}:{}", std::process::id(), &random[..8]).into()
+}
+
+/// Held while this instance does work that must not run on two instances at once (the
+/// forecast refresh of one installation): on PostgreSQL a transaction-scoped advisory lock,
+/// released when the guard drops (the transaction rolls back), a crash included; on SQLite,
+/// one process per database, nothing.
+#[derive(Debug)]
+pub struct Exclusive {
+    _lock: Option<sqlx::Transaction<'static, sqlx::Postgres>>,
 }
 
 /// How [`Store::open`] treats a missing database file.
@@ -121,17 +169,19 @@ pub struct OpenOptions {
 }
 
 /// Three nullable REAL columns as one triple: `None` unless all three are set.
-fn triple(r: &sqlx::sqlite::SqliteRow, names: [&str; 3]) -> Result<Option<[f64; 3]>, StoreError> {
-    use sqlx::Row;
-    let [a, b, c] = names.map(|n| r.try_get::<Option<f64>, _>(n));
+fn triple(r: &impl StoreRow, names: [&str; 3]) -> Result<Option<[f64; 3]>, StoreError> {
+    use dialect::Column;
+    let [a, b, c] = names.map(|n| Column::<Option<f64>>::col(r, n));
     Ok(match (a?, b?, c?) {
         (Some(a), Some(b), Some(c)) => Some([a, b, c]),
         _ => None,
     })
 }
 
-/// The statement that opens every write transaction.
-const BEGIN_WRITE: &str = "BEGIN IMMEDIATE";
+/// Whether `url` names a PostgreSQL server (`postgres://` or `postgresql://`).
+pub fn is_postgres_url(url: &str) -> bool {
+    url.starts_with("postgres://") || url.starts_with("postgresql://")
+}
 
 impl Store {
     /// Opens (creating if missing) the database at `url` and applies pending migrations.
@@ -149,6 +199,9 @@ impl Store {
     /// against the data directory's identity marker (writing the marker on first start) and
     /// records the file's identity for [`Store::check_file`].
     pub async fn open(url: &str, options: OpenOptions) -> Result<Self, StoreError> {
+        if is_postgres_url(url) {
+            return Self::connect_postgres(url).await;
+        }
         let parsed = SqliteConnectOptions::from_str(url)?;
         let in_memory = url.contains(":memory:") || url.contains("mode=memory");
         let path: Option<PathBuf> = (!in_memory).then(|| parsed.get_filename().to_path_buf());
@@ -195,17 +248,140 @@ impl Store {
             backend: Backend::Sqlite(pool),
             file: None,
             faults: Arc::default(),
+            instance: instance_name(),
+            lease: JOB_LEASE,
         })
     }
 
+    /// A pool on the PostgreSQL server at `url`, its migrations applied under sqlx's advisory
+    /// lock (instances starting together apply them once). The database must exist: it is
+    /// the operator's, with its own backups and roles; `create_if_missing` does not apply.
+    async fn connect_postgres(url: &str) -> Result<Self, StoreError> {
+        Self::connect_postgres_with(PgConnectOptions::from_str(url)?).await
+    }
+
+    async fn connect_postgres_with(options: PgConnectOptions) -> Result<Self, StoreError> {
+        let options = options.application_name("dgcal");
+        let pool = PgPoolOptions::new()
+            .max_connections(16)
+            .acquire_timeout(Duration::from_secs(30))
+            .connect_with(options)
+            .await?;
+        PG_MIGRATOR.run(&pool).await?;
+        Ok(Self {
+            backend: Backend::Postgres(pool),
+            file: None,
+            faults: Arc::default(),
+            instance: instance_name(),
+            lease: JOB_LEASE,
+        })
+    }
+
+    /// The store with job leases of `lease` (default [`JOB_LEASE`]), renewed every third.
+    pub fn with_job_lease(mut self, lease: Duration) -> Self {
+        self.lease = lease;
+        self
+    }
+
+    /// How often the worker pool renews its leases: a third of the lease, so that two missed
+    /// renewals still keep the job.
+    pub fn lease_renewal(&self) -> Duration {
+        self.lease / 3
+    }
+
+    /// This process's name on the job leases it holds.
+    pub fn instance(&self) -> &str {
+        &self.instance
+    }
+
+    /// Wakes `waker` whenever any instance queues a job, until `cancel` fires: PostgreSQL's
+    /// LISTEN/NOTIFY, so that idle workers start at once instead of at their next poll. On
+    /// SQLite (one process: ingest wakes its own workers) it returns at once. A lost
+    /// connection is re-established by the listener; polling covers the gap.
+    pub async fn forward_job_notifications(
+        &self,
+        waker: Arc<tokio::sync::Notify>,
+        cancel: tokio_util::sync::CancellationToken,
+    ) {
+        let Backend::Postgres(pool) = &self.backend else {
+            return;
+        };
+        loop {
+            let listening = async {
+                let mut listener = sqlx::postgres::PgListener::connect_with(pool).await?;
+                listener.listen("dgcal_jobs").await?;
+                loop {
+                    listener.recv().await?;
+                    waker.notify_one();
+                }
+                #[allow(unreachable_code)]
+                Ok::<(), sqlx::Error>(())
+            };
+            tokio::select! {
+                () = cancel.cancelled() => return,
+                result = listening => {
+                    if let Err(e) = result {
+                        tracing::warn!(error = %e, "job notifications lost; polling until they are back");
+                    }
+                }
+            }
+            tokio::select! {
+                () = cancel.cancelled() => return,
+                () = tokio::time::sleep(Duration::from_secs(1)) => {}
+            }
+        }
+    }
+
+    /// Runs one statement as written, on either backend (tests that tamper with rows).
+    #[doc(hidden)]
+    pub async fn execute_raw(&self, statement: &str) -> Result<u64, StoreError> {
+        on_backend!(self, |pool, sql| Ok(sqlx::query(sqlx::AssertSqlSafe(
+            statement.to_string()
+        ))
+        .execute(pool)
+        .await?
+        .rows_affected()))
+    }
+
+    /// [`Self::forward_job_notifications`] on an owned handle, for `tokio::spawn`.
+    pub async fn forward_job_notifications_owned(
+        self,
+        waker: Arc<tokio::sync::Notify>,
+        cancel: tokio_util::sync::CancellationToken,
+    ) {
+        self.forward_job_notifications(waker, cancel).await;
+    }
+
+    /// Waits until no other instance holds `key`, then holds it until the guard drops.
+    pub async fn exclusive(&self, key: &str) -> Result<Exclusive, StoreError> {
+        match &self.backend {
+            Backend::Sqlite(_) => Ok(Exclusive { _lock: None }),
+            Backend::Postgres(pool) => {
+                let mut tx = pool.begin().await?;
+                sqlx::query("select pg_advisory_xact_lock(hashtextextended($1, 0))")
+                    .bind(format!("dgcal/{key}"))
+                    .execute(&mut *tx)
+                    .await?;
+                Ok(Exclusive { _lock: Some(tx) })
+            }
+        }
+    }
+
+    /// The backend's name, for logs and metrics: `sqlite` or `postgres`.
+    pub fn backend_name(&self) -> &'static str {
+        match self.backend {
+            Backend::Sqlite(_) => "sqlite",
+            Backend::Postgres(_) => "postgres",
+        }
+    }
+
     /// The database's own identity (migration 0004).
-    async fn identity(&self) -> Result<String, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        Ok(
-            sqlx::query_scalar("select uuid from service_identity where id = 1")
-                .fetch_one(pool)
-                .await?,
+    pub async fn identity(&self) -> Result<String, StoreError> {
+        on_backend!(self, |pool, sql| Ok(sqlx::query_scalar(
+            "select uuid from service_identity where id = 1"
         )
+        .fetch_one(pool)
+        .await?))
     }
 
     /// Fails while the database file is not the one opened at start-up (deleted, moved or
@@ -223,56 +399,131 @@ impl Store {
         &self.faults
     }
 
-    /// The SQLite pool, for modules that add their own queries (`store/stability.rs`).
+    /// The SQLite pool, where the store is on SQLite (tests that poke at rows).
     pub fn sqlite(&self) -> Option<&SqlitePool> {
-        let Backend::Sqlite(pool) = &self.backend;
-        Some(pool)
+        match &self.backend {
+            Backend::Sqlite(pool) => Some(pool),
+            Backend::Postgres(_) => None,
+        }
+    }
+
+    /// The PostgreSQL pool, where the store is on PostgreSQL.
+    pub fn postgres(&self) -> Option<&PgPool> {
+        match &self.backend {
+            Backend::Postgres(pool) => Some(pool),
+            Backend::Sqlite(_) => None,
+        }
     }
 
     /// Readiness: the database file is the one opened, every embedded migration is applied
     /// and one tiny write commits (a full disk or a read-only file fails it).
     pub async fn ready(&self) -> Result<(), StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
         self.check_file()?;
-        let applied: Vec<i64> =
-            sqlx::query_scalar("select version from _sqlx_migrations where success = 1")
-                .fetch_all(pool)
-                .await?;
-        for m in MIGRATOR.iter() {
-            if !applied.contains(&m.version) {
-                return Err(StoreError::Constraint(format!(
-                    "migration {} not applied",
-                    m.version
-                )));
+        let migrator = match self.backend {
+            Backend::Sqlite(_) => &MIGRATOR,
+            Backend::Postgres(_) => &PG_MIGRATOR,
+        };
+        on_backend!(self, |pool, sql| {
+            let applied: Vec<i64> =
+                sqlx::query_scalar("select version from _sqlx_migrations where success")
+                    .fetch_all(pool)
+                    .await?;
+            for m in migrator.iter() {
+                if !applied.contains(&m.version) {
+                    return Err(StoreError::Constraint(format!(
+                        "migration {} not applied",
+                        m.version
+                    )));
+                }
             }
-        }
-        self.faults.check(faults::FaultPoint::Probe)?;
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        sqlx::query(
-            "update write_probe set at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') where id = 1",
-        )
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(())
+            self.faults.check(faults::FaultPoint::Probe)?;
+            let mut tx = pool.begin_write().await?;
+            sqlx::query(sqlx::AssertSqlSafe(format!(
+                "update write_probe set at = {} where id = 1",
+                sql.now
+            )))
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await?;
+            Ok(())
+        })
     }
 
     /// Closes the pool, waiting for connections in use.
     pub async fn close(&self) {
-        let Backend::Sqlite(pool) = &self.backend;
-        pool.close().await;
+        on_backend!(self, |pool, sql| pool.close().await)
     }
 }
 
 #[cfg(test)]
 pub(crate) mod testing {
+    use std::str::FromStr;
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    use sqlx::postgres::PgConnectOptions;
+
     use super::Store;
 
-    /// A store on a fresh SQLite file that lives as long as the returned directory.
+    /// A store on a fresh SQLite file that lives as long as the returned directory, or, where
+    /// `POSTGRES_TEST_URL` names a PostgreSQL server (`.ci/run` starts one), on a fresh
+    /// database there: the store and queue suites run on both backends.
     pub async fn temp_store() -> (Store, tempfile::TempDir) {
         let dir = tempfile::tempdir().unwrap();
+        if let Some(server) = postgres_server() {
+            return (temp_postgres(&server).await, dir);
+        }
         let url = format!("sqlite://{}", dir.path().join("test.sqlite3").display());
         (Store::connect(&url).await.unwrap(), dir)
+    }
+
+    /// Two handles on one fresh database, as two instances (or two processes) have: each
+    /// with its own lease owner.
+    pub async fn temp_store_pair() -> (Store, Store, tempfile::TempDir) {
+        let dir = tempfile::tempdir().unwrap();
+        if let Some(server) = postgres_server() {
+            let first = temp_postgres(&server).await;
+            let name: String = sqlx::query_scalar("select current_database()")
+                .fetch_one(first.postgres().unwrap())
+                .await
+                .unwrap();
+            let options = PgConnectOptions::from_str(&server).unwrap().database(&name);
+            let second = Store::connect_postgres_with(options).await.unwrap();
+            return (first, second, dir);
+        }
+        let url = format!("sqlite://{}", dir.path().join("test.sqlite3").display());
+        let first = Store::connect(&url).await.unwrap();
+        let second = Store::connect(&url).await.unwrap();
+        (first, second, dir)
+    }
+
+    /// The test PostgreSQL server's URL, where one is configured.
+    pub fn postgres_server() -> Option<String> {
+        std::env::var("POSTGRES_TEST_URL")
+            .ok()
+            .filter(|u| !u.is_empty())
+    }
+
+    /// A store on a new, empty database of the PostgreSQL server at `server` (the server's
+    /// throw-away cluster keeps it; names are unique per process and call).
+    pub async fn temp_postgres(server: &str) -> Store {
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .subsec_nanos();
+        let name = format!(
+            "dgcal_test_{}_{}_{nanos}",
+            std::process::id(),
+            NEXT.fetch_add(1, Ordering::Relaxed)
+        );
+        let admin = sqlx::PgPool::connect(server).await.unwrap();
+        sqlx::query(sqlx::AssertSqlSafe(format!("create database {name}")))
+            .execute(&admin)
+            .await
+            .unwrap();
+        admin.close().await;
+        let options = PgConnectOptions::from_str(server).unwrap().database(&name);
+        Store::connect_postgres_with(options).await.unwrap()
     }
 }
 
@@ -284,7 +535,10 @@ mod tests {
     async fn connect_applies_migrations_and_sets_the_durability_pragmas() {
         let (store, _dir) = temp_store().await;
         store.ready().await.unwrap();
-        let pool = store.sqlite().unwrap();
+        let Some(pool) = store.sqlite() else {
+            assert_eq!(store.backend_name(), "postgres");
+            return;
+        };
         let mode: String = sqlx::query_scalar("pragma journal_mode")
             .fetch_one(pool)
             .await

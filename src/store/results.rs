@@ -4,8 +4,9 @@
 use serde::Serialize;
 use sqlx::Row;
 
+use super::dialect::{WritePool, on_backend};
 use super::jobs::JobId;
-use super::{BEGIN_WRITE, Backend, Store, StoreError, triple};
+use super::{Store, StoreError, triple};
 use crate::adjust::AdjustmentResult;
 use crate::adjust::result::{Estimate, TestedEstimate};
 use crate::flight::AngleUnit;
@@ -116,28 +117,30 @@ impl Store {
         columns: &ResultColumns,
         result_json: &str,
     ) -> Result<bool, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        self.faults.check(super::faults::FaultPoint::Complete)?;
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        let flight: Option<i64> = sqlx::query_scalar(
-            "update jobs set state = 'succeeded', error = null,
-                 finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
-             where id = ? and state = 'running' returning flight",
-        )
-        .bind(id.0)
-        .fetch_optional(&mut *tx)
-        .await?;
-        let Some(flight) = flight else {
-            return Ok(false);
-        };
-        let b = columns.boresight.map_or([None; 3], |b| b.map(Some));
-        let br = columns.boresight_rad.map_or([None; 3], |b| b.map(Some));
-        let [a0, b0, c0] = columns.position_offsets;
-        let eo_p = columns.eo_std_position_m.map_or([None; 3], |v| v.map(Some));
-        let eo_a = columns.eo_std_attitude.map_or([None; 3], |v| v.map(Some));
-        let dg = columns.dg_rms_m.map_or([None; 3], |v| v.map(Some));
-        let int = columns.integrated_rms_m.map_or([None; 3], |v| v.map(Some));
-        let row = sqlx::query(
+        on_backend!(self, |pool, sql| {
+            self.faults.check(super::faults::FaultPoint::Complete)?;
+            let mut tx = pool.begin_write().await?;
+            let flight: Option<i64> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+                "update jobs set state = 'succeeded', error = null, lease_owner = null,
+                 finished_at = {}
+             where id = $1 and state = 'running' and lease_owner = $2 returning flight",
+                sql.now
+            )))
+            .bind(id.0)
+            .bind(&*self.instance)
+            .fetch_optional(&mut *tx)
+            .await?;
+            let Some(flight) = flight else {
+                return Ok(false);
+            };
+            let b = columns.boresight.map_or([None; 3], |b| b.map(Some));
+            let br = columns.boresight_rad.map_or([None; 3], |b| b.map(Some));
+            let [a0, b0, c0] = columns.position_offsets;
+            let eo_p = columns.eo_std_position_m.map_or([None; 3], |v| v.map(Some));
+            let eo_a = columns.eo_std_attitude.map_or([None; 3], |v| v.map(Some));
+            let dg = columns.dg_rms_m.map_or([None; 3], |v| v.map(Some));
+            let int = columns.integrated_rms_m.map_or([None; 3], |v| v.map(Some));
+            let row = sqlx::query(
             "insert into results (job, flight, angle_unit, converged, iterations, sigma0, redundancy,
                  boresight_omega, boresight_phi, boresight_kappa,
                  boresight_omega_sigma, boresight_phi_sigma, boresight_kappa_sigma,
@@ -148,14 +151,14 @@ impl Store {
                  dg_rms_x_m, dg_rms_y_m, dg_rms_z_m,
                  integrated_rms_x_m, integrated_rms_y_m, integrated_rms_z_m,
                  flagged_observations, result)
-             values (?, ?, ?, ?, ?, ?, ?,  ?, ?, ?, ?, ?, ?,  ?, ?, ?, ?, ?, ?,  ?, ?, ?, ?, ?, ?,
-                     ?, ?, ?, ?, ?, ?,  ?, ?, ?,  ?, ?, ?,  ?, ?)
+             values ($1, $2, $3, $4, $5, $6, $7,  $8, $9, $10, $11, $12, $13,  $14, $15, $16, $17, $18, $19,  $20, $21, $22, $23, $24, $25,
+                     $26, $27, $28, $29, $30, $31,  $32, $33, $34,  $35, $36, $37,  $38, $39)
              returning id",
         )
         .bind(id.0)
         .bind(flight)
         .bind(&columns.angle_unit)
-        .bind(columns.converged)
+        .bind(i64::from(columns.converged))
         .bind(columns.iterations)
         .bind(columns.sigma0)
         .bind(columns.redundancy)
@@ -193,11 +196,12 @@ impl Store {
         .bind(result_json)
         .fetch_one(&mut *tx)
         .await?;
-        let result: i64 = row.try_get("id")?;
-        super::day_records::insert_day_record(&mut tx, result, columns.day_record.as_deref())
-            .await?;
-        tx.commit().await?;
-        Ok(true)
+            let result: i64 = row.try_get("id")?;
+            super::day_records::insert_day_record!(tx, result, columns.day_record.as_deref())
+                .await?;
+            tx.commit().await?;
+            Ok(true)
+        })
     }
 
     /// The latest result of a flight (its full api-v1 JSON) and the job that made it.
@@ -206,28 +210,30 @@ impl Store {
         installation: &str,
         flight_id: &str,
     ) -> Result<Option<(JobId, String)>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let row = sqlx::query(
-            "select r.job, r.result from results r join flights f on f.id = r.flight
-             where f.installation = ? and f.flight_id = ? order by r.id desc limit 1",
-        )
-        .bind(installation)
-        .bind(flight_id)
-        .fetch_optional(pool)
-        .await?;
-        row.map(|r| Ok((JobId(r.try_get("job")?), r.try_get("result")?)))
-            .transpose()
+        on_backend!(self, |pool, sql| {
+            let row = sqlx::query(
+                "select r.job, r.result from results r join flights f on f.id = r.flight
+             where f.installation = $1 and f.flight_id = $2 order by r.id desc limit 1",
+            )
+            .bind(installation)
+            .bind(flight_id)
+            .fetch_optional(pool)
+            .await?;
+            row.map(|r| Ok((JobId(r.try_get("job")?), r.try_get("result")?)))
+                .transpose()
+        })
     }
 
     /// The result a given job produced.
     pub async fn job_result(&self, job: JobId) -> Result<Option<String>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        Ok(
-            sqlx::query_scalar("select result from results where job = ?")
-                .bind(job.0)
-                .fetch_optional(pool)
-                .await?,
-        )
+        on_backend!(self, |pool, sql| {
+            Ok(
+                sqlx::query_scalar("select result from results where job = $1")
+                    .bind(job.0)
+                    .fetch_optional(pool)
+                    .await?,
+            )
+        })
     }
 
     /// Every result of a flight, oldest first.
@@ -236,35 +242,39 @@ impl Store {
         installation: &str,
         flight_id: &str,
     ) -> Result<Vec<ResultSummary>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let rows = sqlx::query(
-            "select r.* from results r join flights f on f.id = r.flight
-             where f.installation = ? and f.flight_id = ? order by r.id",
-        )
-        .bind(installation)
-        .bind(flight_id)
-        .fetch_all(pool)
-        .await?;
-        rows.iter()
-            .map(|r| {
-                Ok(ResultSummary {
-                    job: r.try_get("job")?,
-                    created_at: r.try_get("created_at")?,
-                    angle_unit: r.try_get("angle_unit")?,
-                    converged: r.try_get("converged")?,
-                    sigma0: r.try_get("sigma0")?,
-                    boresight: triple(r, ["boresight_omega", "boresight_phi", "boresight_kappa"])?,
-                    boresight_sigma: triple(
-                        r,
-                        [
-                            "boresight_omega_sigma",
-                            "boresight_phi_sigma",
-                            "boresight_kappa_sigma",
-                        ],
-                    )?,
+        on_backend!(self, |pool, sql| {
+            let rows = sqlx::query(
+                "select r.* from results r join flights f on f.id = r.flight
+             where f.installation = $1 and f.flight_id = $2 order by r.id",
+            )
+            .bind(installation)
+            .bind(flight_id)
+            .fetch_all(pool)
+            .await?;
+            rows.iter()
+                .map(|r| {
+                    Ok(ResultSummary {
+                        job: r.try_get("job")?,
+                        created_at: r.try_get("created_at")?,
+                        angle_unit: r.try_get("angle_unit")?,
+                        converged: r.try_get::<i64, _>("converged")? != 0,
+                        sigma0: r.try_get("sigma0")?,
+                        boresight: triple(
+                            r,
+                            ["boresight_omega", "boresight_phi", "boresight_kappa"],
+                        )?,
+                        boresight_sigma: triple(
+                            r,
+                            [
+                                "boresight_omega_sigma",
+                                "boresight_phi_sigma",
+                                "boresight_kappa_sigma",
+                            ],
+                        )?,
+                    })
                 })
-            })
-            .collect()
+                .collect()
+        })
     }
 }
 
@@ -434,13 +444,13 @@ pub(crate) mod tests {
         );
         assert_eq!(history[1].boresight, Some([0.01, -0.02, 0.2]));
         assert_eq!(history[0].boresight_sigma, Some([0.001, 0.002, 0.003]));
-        let pool = store.sqlite().unwrap();
-        let (c0, dg_z, eo_kappa): (f64, f64, f64) =
-            sqlx::query_as("select c0, dg_rms_z_m, eo_std_kappa from results where job = ?")
+        let (c0, dg_z, eo_kappa): (f64, f64, f64) = super::on_backend!(store, |pool, sql| {
+            sqlx::query_as("select c0, dg_rms_z_m, eo_std_kappa from results where job = $1")
                 .bind(first.0)
                 .fetch_one(pool)
                 .await
-                .unwrap();
+                .unwrap()
+        });
         assert_eq!((c0, dg_z, eo_kappa), (0.12, 0.4, 0.006));
     }
 }

@@ -4,8 +4,8 @@
 use serde::Serialize;
 use sqlx::Row;
 
-use super::{Backend, Store, StoreError};
-use crate::settings::sha256_hex;
+use super::dialect::{StoreRow, on_backend};
+use super::{Store, StoreError};
 
 /// One posted file: the part's role, its file name, the format family it was read as.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,37 +31,41 @@ pub struct SourceSummary {
     pub sha256: String,
 }
 
-pub(super) async fn insert(
-    conn: &mut sqlx::SqliteConnection,
-    flight: i64,
-    sources: &[SourceFile],
-) -> Result<(), StoreError> {
-    for (position, s) in sources.iter().enumerate() {
-        sqlx::query(
-            "insert into flight_sources (flight, position, role, file_name, format, bytes, sha256)
-             values (?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(flight)
-        .bind(position as i64)
-        .bind(&s.role)
-        .bind(&s.file_name)
-        .bind(&s.format)
-        .bind(&s.bytes)
-        .bind(sha256_hex(&s.bytes))
-        .execute(&mut *conn)
-        .await?;
-    }
-    Ok(())
+/// Stores `$sources` (`&[SourceFile]`) of flight row `$flight` in the caller's transaction
+/// `$conn`; a macro so that one text serves both backends' connections.
+macro_rules! insert_sources {
+    ($conn:expr, $flight:expr, $sources:expr) => {
+        async {
+            for (position, s) in $sources.iter().enumerate() {
+                sqlx::query(
+                    "insert into flight_sources
+                         (flight, position, role, file_name, format, bytes, sha256)
+                     values ($1, $2, $3, $4, $5, $6, $7)",
+                )
+                .bind($flight)
+                .bind(position as i64)
+                .bind(&s.role)
+                .bind(&s.file_name)
+                .bind(&s.format)
+                .bind(&s.bytes)
+                .bind($crate::settings::sha256_hex(&s.bytes))
+                .execute(&mut *$conn)
+                .await?;
+            }
+            Ok::<(), StoreError>(())
+        }
+    };
 }
+pub(super) use insert_sources;
 
-fn summary(row: &sqlx::sqlite::SqliteRow) -> Result<SourceSummary, StoreError> {
+fn summary(row: &impl StoreRow) -> Result<SourceSummary, StoreError> {
     Ok(SourceSummary {
-        position: row.try_get("position")?,
-        role: row.try_get("role")?,
-        file_name: row.try_get("file_name")?,
-        format: row.try_get("format")?,
-        size_bytes: row.try_get("size_bytes")?,
-        sha256: row.try_get("sha256")?,
+        position: row.col("position")?,
+        role: row.col("role")?,
+        file_name: row.col("file_name")?,
+        format: row.col("format")?,
+        size_bytes: row.col("size_bytes")?,
+        sha256: row.col("sha256")?,
     })
 }
 
@@ -73,24 +77,26 @@ impl Store {
         installation: &str,
         flight_id: &str,
     ) -> Result<Option<Vec<SourceSummary>>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let flight: Option<i64> =
-            sqlx::query_scalar("select id from flights where installation = ? and flight_id = ?")
-                .bind(installation)
-                .bind(flight_id)
-                .fetch_optional(pool)
-                .await?;
-        let Some(flight) = flight else {
-            return Ok(None);
-        };
-        let rows = sqlx::query(
-            "select position, role, file_name, format, length(bytes) as size_bytes, sha256
-             from flight_sources where flight = ? order by position",
+        on_backend!(self, |pool, sql| {
+            let flight: Option<i64> = sqlx::query_scalar(
+                "select id from flights where installation = $1 and flight_id = $2",
+            )
+            .bind(installation)
+            .bind(flight_id)
+            .fetch_optional(pool)
+            .await?;
+            let Some(flight) = flight else {
+                return Ok(None);
+            };
+            let rows = sqlx::query(
+            "select position, role, file_name, format, cast(length(bytes) as bigint) as size_bytes, sha256
+             from flight_sources where flight = $1 order by position",
         )
         .bind(flight)
         .fetch_all(pool)
         .await?;
-        rows.iter().map(summary).collect::<Result<_, _>>().map(Some)
+            rows.iter().map(summary).collect::<Result<_, _>>().map(Some)
+        })
     }
 
     /// One source with its bytes; `None` where the flight or the position does not exist.
@@ -100,26 +106,28 @@ impl Store {
         flight_id: &str,
         position: i64,
     ) -> Result<Option<(SourceSummary, Vec<u8>)>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let row = sqlx::query(
-            "select s.position, s.role, s.file_name, s.format, length(s.bytes) as size_bytes,
+        on_backend!(self, |pool, sql| {
+            let row = sqlx::query(
+            "select s.position, s.role, s.file_name, s.format, cast(length(s.bytes) as bigint) as size_bytes,
                     s.sha256, s.bytes
              from flight_sources s join flights f on f.id = s.flight
-             where f.installation = ? and f.flight_id = ? and s.position = ?",
+             where f.installation = $1 and f.flight_id = $2 and s.position = $3",
         )
         .bind(installation)
         .bind(flight_id)
         .bind(position)
         .fetch_optional(pool)
         .await?;
-        row.map(|r| Ok((summary(&r)?, r.try_get("bytes")?)))
-            .transpose()
+            row.map(|r| Ok((summary(&r)?, r.try_get("bytes")?)))
+                .transpose()
+        })
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::settings::sha256_hex;
     use crate::store::IngestOutcome;
     use crate::store::flights::tests::new_flight;
     use crate::store::testing::temp_store;

@@ -3,9 +3,10 @@
 //! leased to one dispatcher at a time, and every attempt logged.
 
 use serde::{Deserialize, Serialize};
-use sqlx::{Row, SqliteConnection};
+use sqlx::Row;
 
-use super::{BEGIN_WRITE, Backend, Store, StoreError};
+use super::dialect::{Column, StoreRow, WritePool, on_backend};
+use super::{Store, StoreError};
 
 /// What an alert is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
@@ -144,23 +145,21 @@ pub struct Alert {
     pub data: serde_json::Value,
 }
 
-const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
-
 fn decode_kind(text: &str) -> Result<AlertKind, StoreError> {
     serde_json::from_value(serde_json::Value::String(text.to_string()))
         .map_err(|e| StoreError::corrupt("alert kind", e))
 }
 
-fn decode_webhook(r: &sqlx::sqlite::SqliteRow) -> Result<Webhook, StoreError> {
-    let events: String = r.try_get("events")?;
+fn decode_webhook(r: &impl StoreRow) -> Result<Webhook, StoreError> {
+    let events: String = r.col("events")?;
     let u32_of = |name: &str| -> Result<u32, StoreError> {
-        let v: i64 = r.try_get(name)?;
+        let v: i64 = r.col(name)?;
         u32::try_from(v).map_err(|e| StoreError::corrupt("webhook retry policy", e))
     };
     Ok(Webhook {
-        id: r.try_get("id")?,
-        installation: r.try_get("installation")?,
-        url: r.try_get("url")?,
+        id: r.col("id")?,
+        installation: r.col("installation")?,
+        url: r.col("url")?,
         events: serde_json::from_str(&events)
             .map_err(|e| StoreError::corrupt("webhook events", e))?,
         retry: RetryPolicy {
@@ -168,14 +167,19 @@ fn decode_webhook(r: &sqlx::sqlite::SqliteRow) -> Result<Webhook, StoreError> {
             max_delay_ms: u32_of("max_delay_ms")?,
             max_attempts: u32_of("max_attempts")?,
         },
-        active: r.try_get("active")?,
-        created_by: r.try_get("created_by")?,
-        created_at: r.try_get("created_at")?,
+        active: Column::<i64>::col(r, "active")? != 0,
+        created_by: r.col("created_by")?,
+        created_at: r.col("created_at")?,
     })
 }
 
 /// The body of one event, as posted and signed.
-fn payload(id_hint: &str, installation: &str, kind: AlertKind, data: &serde_json::Value) -> String {
+pub(crate) fn payload(
+    id_hint: &str,
+    installation: &str,
+    kind: AlertKind,
+    data: &serde_json::Value,
+) -> String {
     serde_json::json!({
         "event": kind.as_str(),
         "key": id_hint,
@@ -186,67 +190,70 @@ fn payload(id_hint: &str, installation: &str, kind: AlertKind, data: &serde_json
     .to_string()
 }
 
-/// Fans `kind` out to the installation's active webhooks subscribed to it, inside `conn`'s
-/// transaction. Returns the rows written.
-pub(crate) async fn enqueue(
-    conn: &mut SqliteConnection,
-    installation: &str,
-    kind: AlertKind,
-    key: &str,
-    data: &serde_json::Value,
-) -> Result<u64, StoreError> {
-    let body = payload(key, installation, kind, data);
-    let done = sqlx::query(
-        "insert into webhook_outbox (webhook, event, payload)
-         select w.id, ?2, ?3 from webhooks w
-         where w.installation = ?1 and w.active = 1
-           and exists (select 1 from json_each(w.events) e where e.value = ?2)",
-    )
-    .bind(installation)
-    .bind(kind.as_str())
-    .bind(body)
-    .execute(conn)
-    .await?;
-    Ok(done.rows_affected())
+/// Fans `$kind` out to the installation's active webhooks subscribed to it, inside the
+/// caller's transaction `$conn` (`$sql` its [`super::dialect::Dialect`]). Returns the rows
+/// written. A macro: one text for both backends' connections.
+macro_rules! enqueue_alert {
+    ($conn:expr, $sql:expr, $installation:expr, $kind:expr, $key:expr, $data:expr $(,)?) => {
+        async {
+            let kind: $crate::store::webhooks::AlertKind = $kind;
+            let body = $crate::store::webhooks::payload($key, $installation, kind, $data);
+            let done = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "insert into webhook_outbox (webhook, event, payload)
+                 select w.id, $2, $3 from webhooks w
+                 where w.installation = $1 and w.active = 1 and {}",
+                $sql.json_array_contains("w.events", "$2")
+            )))
+            .bind($installation)
+            .bind(kind.as_str())
+            .bind(body)
+            .execute(&mut *$conn)
+            .await?;
+            Ok::<u64, StoreError>(done.rows_affected())
+        }
+    };
 }
+pub(crate) use enqueue_alert;
 
 impl Store {
     pub async fn create_webhook(&self, new: &NewWebhook<'_>) -> Result<Webhook, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let events = serde_json::to_string(new.events)
-            .map_err(|e| StoreError::corrupt("webhook events", e))?;
-        let row = sqlx::query(
-            "insert into webhooks (installation, url, secret, events, initial_delay_ms,
+        on_backend!(self, |pool, sql| {
+            let events = serde_json::to_string(new.events)
+                .map_err(|e| StoreError::corrupt("webhook events", e))?;
+            let row = sqlx::query(
+                "insert into webhooks (installation, url, secret, events, initial_delay_ms,
                  max_delay_ms, max_attempts, created_by)
-             values (?, ?, ?, ?, ?, ?, ?, ?)
+             values ($1, $2, $3, $4, $5, $6, $7, $8)
              returning id, installation, url, events, initial_delay_ms, max_delay_ms,
                  max_attempts, active, created_by, created_at",
-        )
-        .bind(new.installation)
-        .bind(new.url)
-        .bind(new.secret)
-        .bind(events)
-        .bind(i64::from(new.retry.initial_delay_ms))
-        .bind(i64::from(new.retry.max_delay_ms))
-        .bind(i64::from(new.retry.max_attempts))
-        .bind(new.created_by)
-        .fetch_one(pool)
-        .await?;
-        decode_webhook(&row)
+            )
+            .bind(new.installation)
+            .bind(new.url)
+            .bind(new.secret)
+            .bind(events)
+            .bind(i64::from(new.retry.initial_delay_ms))
+            .bind(i64::from(new.retry.max_delay_ms))
+            .bind(i64::from(new.retry.max_attempts))
+            .bind(new.created_by)
+            .fetch_one(pool)
+            .await?;
+            decode_webhook(&row)
+        })
     }
 
     /// The installation's webhooks, active or not, oldest first.
     pub async fn webhooks(&self, installation: &str) -> Result<Vec<Webhook>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let rows = sqlx::query(
+        on_backend!(self, |pool, sql| {
+            let rows = sqlx::query(
             "select id, installation, url, events, initial_delay_ms, max_delay_ms, max_attempts,
                     active, created_by, created_at
-             from webhooks where installation = ? order by id",
+             from webhooks where installation = $1 order by id",
         )
         .bind(installation)
         .fetch_all(pool)
         .await?;
-        rows.iter().map(decode_webhook).collect()
+            rows.iter().map(decode_webhook).collect()
+        })
     }
 
     pub async fn webhook(
@@ -268,42 +275,44 @@ impl Store {
         installation: &str,
         id: i64,
     ) -> Result<bool, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        let done = sqlx::query(
-            "update webhooks set active = 0 where installation = ? and id = ? and active = 1",
-        )
-        .bind(installation)
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
-        sqlx::query(
-            "update webhook_outbox set state = 'failed', last_error = 'webhook deleted'
-             where webhook = ? and state = 'pending'",
-        )
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(done.rows_affected() == 1)
+        on_backend!(self, |pool, sql| {
+            let mut tx = pool.begin_write().await?;
+            let done = sqlx::query(
+                "update webhooks set active = 0 where installation = $1 and id = $2 and active = 1",
+            )
+            .bind(installation)
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+            sqlx::query(
+                "update webhook_outbox set state = 'failed', last_error = 'webhook deleted'
+             where webhook = $1 and state = 'pending'",
+            )
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await?;
+            Ok(done.rows_affected() == 1)
+        })
     }
 
     /// Queues a `test` event for one webhook, whatever it subscribes to.
     pub async fn enqueue_test(&self, webhook: &Webhook) -> Result<i64, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let body = payload(
-            "test",
-            &webhook.installation,
-            AlertKind::Test,
-            &serde_json::json!({"message": "a test delivery from dgcal"}),
-        );
-        Ok(sqlx::query_scalar(
-            "insert into webhook_outbox (webhook, event, payload) values (?, 'test', ?) returning id",
+        on_backend!(self, |pool, sql| {
+            let body = payload(
+                "test",
+                &webhook.installation,
+                AlertKind::Test,
+                &serde_json::json!({"message": "a test delivery from dgcal"}),
+            );
+            Ok(sqlx::query_scalar(
+            "insert into webhook_outbox (webhook, event, payload) values ($1, 'test', $2) returning id",
         )
         .bind(webhook.id)
         .bind(body)
         .fetch_one(pool)
         .await?)
+        })
     }
 
     /// Raises each alert whose key is new for the installation, fanning it out to the
@@ -316,36 +325,38 @@ impl Store {
         if alerts.is_empty() {
             return Ok(0);
         }
-        let Backend::Sqlite(pool) = &self.backend;
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        let mut raised = 0;
-        for alert in alerts {
-            let new = sqlx::query(
-                "insert into alerts_raised (installation, key) values (?, ?)
+        on_backend!(self, |pool, sql| {
+            let mut tx = pool.begin_write().await?;
+            let mut raised = 0;
+            for alert in alerts {
+                let new = sqlx::query(
+                    "insert into alerts_raised (installation, key) values ($1, $2)
                  on conflict do nothing",
-            )
-            .bind(installation)
-            .bind(&alert.key)
-            .execute(&mut *tx)
-            .await?
-            .rows_affected()
-                == 1;
-            if new {
-                enqueue(&mut tx, installation, alert.kind, &alert.key, &alert.data).await?;
-                raised += 1;
+                )
+                .bind(installation)
+                .bind(&alert.key)
+                .execute(&mut *tx)
+                .await?
+                .rows_affected()
+                    == 1;
+                if new {
+                    enqueue_alert!(tx, sql, installation, alert.kind, &alert.key, &alert.data)
+                        .await?;
+                    raised += 1;
+                }
             }
-        }
-        tx.commit().await?;
-        Ok(raised)
+            tx.commit().await?;
+            Ok(raised)
+        })
     }
 
     /// Raises `job_failed` for every job that failed for good since the last call (all
     /// installations): the cursor is the alert keys themselves, so a crash re-raises nothing
     /// and loses nothing. Returns the alerts raised.
     pub async fn raise_job_failures(&self) -> Result<usize, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let rows = sqlx::query(
-            "select j.id, j.error, j.finished_at, f.installation, f.flight_id
+        on_backend!(self, |pool, sql| {
+            let rows = sqlx::query(
+                "select j.id, j.error, j.finished_at, f.installation, f.flight_id
              from jobs j join flights f on f.id = j.flight
              where j.state = 'failed'
                and exists (select 1 from webhooks w where w.installation = f.installation
@@ -353,27 +364,28 @@ impl Store {
                and not exists (select 1 from alerts_raised a where a.installation = f.installation
                                and a.key = 'job_failed/' || j.id)
              order by j.id limit 100",
-        )
-        .fetch_all(pool)
-        .await?;
-        let mut raised = 0;
-        for r in rows {
-            let id: i64 = r.try_get("id")?;
-            let installation: String = r.try_get("installation")?;
-            let alert = Alert {
-                kind: AlertKind::JobFailed,
-                key: format!("job_failed/{id}"),
-                data: serde_json::json!({
-                    "job": id,
-                    "flight_id": r.try_get::<String, _>("flight_id")?,
-                    "error": r.try_get::<Option<String>, _>("error")?,
-                    "finished_at": r.try_get::<Option<String>, _>("finished_at")?,
-                    "status_url": format!("/v1/jobs/{id}"),
-                }),
-            };
-            raised += self.raise_alerts(&installation, &[alert]).await?;
-        }
-        Ok(raised)
+            )
+            .fetch_all(pool)
+            .await?;
+            let mut raised = 0;
+            for r in rows {
+                let id: i64 = r.try_get("id")?;
+                let installation: String = r.try_get("installation")?;
+                let alert = Alert {
+                    kind: AlertKind::JobFailed,
+                    key: format!("job_failed/{id}"),
+                    data: serde_json::json!({
+                        "job": id,
+                        "flight_id": r.try_get::<String, _>("flight_id")?,
+                        "error": r.try_get::<Option<String>, _>("error")?,
+                        "finished_at": r.try_get::<Option<String>, _>("finished_at")?,
+                        "status_url": format!("/v1/jobs/{id}"),
+                    }),
+                };
+                raised += self.raise_alerts(&installation, &[alert]).await?;
+            }
+            Ok(raised)
+        })
     }
 
     /// Leases up to `limit` due deliveries for `lease_ms` (oldest first).
@@ -382,47 +394,52 @@ impl Store {
         limit: u32,
         lease_ms: u64,
     ) -> Result<Vec<DueDelivery>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let lease = format!("+{:.3} seconds", lease_ms as f64 / 1000.0);
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "update webhook_outbox set leased_until = strftime('%Y-%m-%dT%H:%M:%fZ', 'now', ?1)
+        on_backend!(self, |pool, sql| {
+            let lease = lease_ms as f64 / 1000.0;
+            // Several instances lease from one outbox: rows another one is leasing are skipped.
+            let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "update webhook_outbox set leased_until = {lease_end}
              where id in (select id from webhook_outbox
-                          where state = 'pending' and next_attempt_at <= {NOW}
-                            and (leased_until is null or leased_until <= {NOW})
-                          order by next_attempt_at, id limit ?2)
-             returning id, webhook, event, payload, attempts"
-        )))
-        .bind(lease)
-        .bind(i64::from(limit))
-        .fetch_all(pool)
-        .await?;
-        let mut due = Vec::with_capacity(rows.len());
-        for r in rows {
-            let webhook: i64 = r.try_get("webhook")?;
-            let w = sqlx::query(
-                "select url, secret, initial_delay_ms, max_delay_ms, max_attempts from webhooks
-                 where id = ?",
-            )
-            .bind(webhook)
-            .fetch_one(pool)
+                          where state = 'pending' and next_attempt_at <= {now}
+                            and (leased_until is null or leased_until <= {now})
+                          order by next_attempt_at, id limit $2{skip_locked})
+             returning id, webhook, event, payload, attempts",
+                lease_end = sql.now_plus("$1"),
+                now = sql.now,
+                skip_locked = sql.skip_locked,
+            )))
+            .bind(lease)
+            .bind(i64::from(limit))
+            .fetch_all(pool)
             .await?;
-            let attempts: i64 = r.try_get("attempts")?;
-            let as_u32 = |v: i64| u32::try_from(v).unwrap_or(u32::MAX);
-            due.push(DueDelivery {
-                id: r.try_get("id")?,
-                event: r.try_get("event")?,
-                payload: r.try_get("payload")?,
-                attempts: as_u32(attempts),
-                url: w.try_get("url")?,
-                secret: w.try_get("secret")?,
-                retry: RetryPolicy {
-                    initial_delay_ms: as_u32(w.try_get("initial_delay_ms")?),
-                    max_delay_ms: as_u32(w.try_get("max_delay_ms")?),
-                    max_attempts: as_u32(w.try_get("max_attempts")?),
-                },
-            });
-        }
-        Ok(due)
+            let mut due = Vec::with_capacity(rows.len());
+            for r in rows {
+                let webhook: i64 = r.try_get("webhook")?;
+                let w = sqlx::query(
+                    "select url, secret, initial_delay_ms, max_delay_ms, max_attempts from webhooks
+                 where id = $1",
+                )
+                .bind(webhook)
+                .fetch_one(pool)
+                .await?;
+                let attempts: i64 = r.try_get("attempts")?;
+                let as_u32 = |v: i64| u32::try_from(v).unwrap_or(u32::MAX);
+                due.push(DueDelivery {
+                    id: r.try_get("id")?,
+                    event: r.try_get("event")?,
+                    payload: r.try_get("payload")?,
+                    attempts: as_u32(attempts),
+                    url: w.try_get("url")?,
+                    secret: w.try_get("secret")?,
+                    retry: RetryPolicy {
+                        initial_delay_ms: as_u32(w.try_get("initial_delay_ms")?),
+                        max_delay_ms: as_u32(w.try_get("max_delay_ms")?),
+                        max_attempts: as_u32(w.try_get("max_attempts")?),
+                    },
+                });
+            }
+            Ok(due)
+        })
     }
 
     /// Logs one attempt and moves the delivery on: `delivered`, retried after the policy's
@@ -434,111 +451,112 @@ impl Store {
         error: Option<&str>,
         duration_ms: u64,
     ) -> Result<(), StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let attempt = delivery.attempts + 1;
-        let ok = status.is_some_and(|s| (200..300).contains(&s));
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        sqlx::query(
-            "insert into webhook_attempts (outbox, attempt, status, error, duration_ms)
-             values (?, ?, ?, ?, ?)",
-        )
-        .bind(delivery.id)
-        .bind(i64::from(attempt))
-        .bind(status.map(i64::from))
-        .bind(error)
-        .bind(i64::try_from(duration_ms).unwrap_or(i64::MAX))
-        .execute(&mut *tx)
-        .await?;
-        if ok {
-            sqlx::query(sqlx::AssertSqlSafe(format!(
-                "update webhook_outbox set state = 'delivered', attempts = ?2, leased_until = null,
-                     delivered_at = {NOW}, last_error = null where id = ?1"
-            )))
-            .bind(delivery.id)
-            .bind(i64::from(attempt))
-            .execute(&mut *tx)
-            .await?;
-        } else {
-            let last = error.map_or_else(
-                || format!("HTTP {}", status.unwrap_or_default()),
-                str::to_string,
-            );
-            let give_up = attempt >= delivery.retry.max_attempts;
-            let delay = format!(
-                "+{:.3} seconds",
-                delivery.retry.delay_ms(attempt) as f64 / 1000.0
-            );
+        on_backend!(self, |pool, sql| {
+            let attempt = delivery.attempts + 1;
+            let ok = status.is_some_and(|s| (200..300).contains(&s));
+            let mut tx = pool.begin_write().await?;
             sqlx::query(
-                "update webhook_outbox set attempts = ?2, leased_until = null, last_error = ?3,
-                     state = case when ?4 then 'failed' else 'pending' end,
-                     next_attempt_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now', ?5)
-                 where id = ?1",
+                "insert into webhook_attempts (outbox, attempt, status, error, duration_ms)
+             values ($1, $2, $3, $4, $5)",
             )
             .bind(delivery.id)
             .bind(i64::from(attempt))
-            .bind(last)
-            .bind(give_up)
-            .bind(delay)
+            .bind(status.map(i64::from))
+            .bind(error)
+            .bind(i64::try_from(duration_ms).unwrap_or(i64::MAX))
             .execute(&mut *tx)
             .await?;
-        }
-        tx.commit().await?;
-        Ok(())
+            if ok {
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                "update webhook_outbox set state = 'delivered', attempts = $2, leased_until = null,
+                     delivered_at = {}, last_error = null where id = $1",
+                sql.now
+            )))
+                .bind(delivery.id)
+                .bind(i64::from(attempt))
+                .execute(&mut *tx)
+                .await?;
+            } else {
+                let last = error.map_or_else(
+                    || format!("HTTP {}", status.unwrap_or_default()),
+                    str::to_string,
+                );
+                let give_up = attempt >= delivery.retry.max_attempts;
+                let delay = delivery.retry.delay_ms(attempt) as f64 / 1000.0;
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "update webhook_outbox set attempts = $2, leased_until = null, last_error = $3,
+                     state = case when $4 then 'failed' else 'pending' end,
+                     next_attempt_at = {}
+                 where id = $1",
+                    sql.now_plus("$5")
+                )))
+                .bind(delivery.id)
+                .bind(i64::from(attempt))
+                .bind(last)
+                .bind(give_up)
+                .bind(delay)
+                .execute(&mut *tx)
+                .await?;
+            }
+            tx.commit().await?;
+            Ok(())
+        })
     }
 
     /// The delivery log of one webhook, newest first, at most `limit` deliveries.
     pub async fn deliveries(&self, webhook: i64, limit: u32) -> Result<Vec<Delivery>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let rows = sqlx::query(
-            "select id, event, state, attempts, next_attempt_at, last_error, created_at,
+        on_backend!(self, |pool, sql| {
+            let rows = sqlx::query(
+                "select id, event, state, attempts, next_attempt_at, last_error, created_at,
                     delivered_at, payload
-             from webhook_outbox where webhook = ? order by id desc limit ?",
-        )
-        .bind(webhook)
-        .bind(i64::from(limit))
-        .fetch_all(pool)
-        .await?;
-        let mut out = Vec::with_capacity(rows.len());
-        for r in rows {
-            let id: i64 = r.try_get("id")?;
-            let state: String = r.try_get("state")?;
-            let event: String = r.try_get("event")?;
-            let payload: String = r.try_get("payload")?;
-            let log = sqlx::query(
-                "select attempt, at, status, error, duration_ms from webhook_attempts
-                 where outbox = ? order by id",
+             from webhook_outbox where webhook = $1 order by id desc limit $2",
             )
-            .bind(id)
+            .bind(webhook)
+            .bind(i64::from(limit))
             .fetch_all(pool)
-            .await?
-            .iter()
-            .map(|a| {
-                Ok(DeliveryAttempt {
-                    attempt: a.try_get("attempt")?,
-                    at: a.try_get("at")?,
-                    status: a.try_get("status")?,
-                    error: a.try_get("error")?,
-                    duration_ms: a.try_get("duration_ms")?,
+            .await?;
+            let mut out = Vec::with_capacity(rows.len());
+            for r in rows {
+                let id: i64 = r.try_get("id")?;
+                let state: String = r.try_get("state")?;
+                let event: String = r.try_get("event")?;
+                let payload: String = r.try_get("payload")?;
+                let log = sqlx::query(
+                    "select attempt, at, status, error, duration_ms from webhook_attempts
+                 where outbox = $1 order by id",
+                )
+                .bind(id)
+                .fetch_all(pool)
+                .await?
+                .iter()
+                .map(|a| {
+                    Ok(DeliveryAttempt {
+                        attempt: a.try_get("attempt")?,
+                        at: a.try_get("at")?,
+                        status: a.try_get("status")?,
+                        error: a.try_get("error")?,
+                        duration_ms: a.try_get("duration_ms")?,
+                    })
                 })
-            })
-            .collect::<Result<Vec<_>, StoreError>>()?;
-            out.push(Delivery {
-                id,
-                event: decode_kind(&event)?,
-                next_attempt_at: (state == "pending")
-                    .then(|| r.try_get("next_attempt_at"))
-                    .transpose()?,
-                state,
-                attempts: r.try_get("attempts")?,
-                last_error: r.try_get("last_error")?,
-                created_at: r.try_get("created_at")?,
-                delivered_at: r.try_get("delivered_at")?,
-                payload: serde_json::from_str(&payload)
-                    .map_err(|e| StoreError::corrupt("webhook payload", e))?,
-                log,
-            });
-        }
-        Ok(out)
+                .collect::<Result<Vec<_>, StoreError>>()?;
+                out.push(Delivery {
+                    id,
+                    event: decode_kind(&event)?,
+                    next_attempt_at: (state == "pending")
+                        .then(|| r.try_get("next_attempt_at"))
+                        .transpose()?,
+                    state,
+                    attempts: r.try_get("attempts")?,
+                    last_error: r.try_get("last_error")?,
+                    created_at: r.try_get("created_at")?,
+                    delivered_at: r.try_get("delivered_at")?,
+                    payload: serde_json::from_str(&payload)
+                        .map_err(|e| StoreError::corrupt("webhook payload", e))?,
+                    log,
+                });
+            }
+            Ok(out)
+        })
     }
 }
 

@@ -7,7 +7,8 @@
 use serde::Serialize;
 use sqlx::Row;
 
-use super::{BEGIN_WRITE, Backend, Store, StoreError};
+use super::dialect::{Column, StoreRow, WritePool, on_backend};
+use super::{Store, StoreError};
 
 /// One withdrawal or restoration, as kept.
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
@@ -49,14 +50,14 @@ pub struct WithdrawalRequest<'a> {
 pub(crate) const WITHDRAWN: &str = "coalesce((select w.withdrawn from flight_withdrawals w
         where w.flight = f.id order by w.id desc limit 1), 0)";
 
-fn decode(r: &sqlx::sqlite::SqliteRow) -> Result<Withdrawal, StoreError> {
+fn decode(r: &impl StoreRow) -> Result<Withdrawal, StoreError> {
     Ok(Withdrawal {
-        flight_id: r.try_get("flight_id")?,
-        withdrawn: r.try_get("withdrawn")?,
-        reason: r.try_get("reason")?,
-        superseded_by: r.try_get("superseded_by")?,
-        actor: r.try_get("actor")?,
-        at: r.try_get("at")?,
+        flight_id: r.col("flight_id")?,
+        withdrawn: Column::<i64>::col(r, "withdrawn")? != 0,
+        reason: r.col("reason")?,
+        superseded_by: r.col("superseded_by")?,
+        actor: r.col("actor")?,
+        at: r.col("at")?,
     })
 }
 
@@ -67,53 +68,56 @@ pub(super) struct Standing {
     pub superseded_by: Option<String>,
 }
 
-/// The standing of `flight_id` of `installation`; `None` where there is no such flight.
-pub(super) async fn standing(
-    tx: &mut sqlx::SqliteConnection,
-    installation: &str,
-    flight_id: &str,
-) -> Result<Option<Standing>, StoreError> {
-    let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-        "select f.id, {WITHDRAWN} as withdrawn,
-           (select w.superseded_by from flight_withdrawals w where w.flight = f.id
-            order by w.id desc limit 1) as superseded_by
-         from flights f where f.installation = ? and f.flight_id = ?"
-    )))
-    .bind(installation)
-    .bind(flight_id)
-    .fetch_optional(&mut *tx)
-    .await?;
-    row.map(|r| {
-        Ok(Standing {
-            flight: r.try_get("id")?,
-            withdrawn: r.try_get("withdrawn")?,
-            superseded_by: r.try_get("superseded_by")?,
-        })
-    })
-    .transpose()
+/// The [`Standing`] of flight `$flight_id` of `$installation`, `None` where there is no such
+/// flight, read in the caller's transaction `$tx` (a macro: one text for both backends).
+macro_rules! standing {
+    ($tx:expr, $installation:expr, $flight_id:expr) => {
+        async {
+            let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "select f.id, {} as withdrawn,
+                   (select w.superseded_by from flight_withdrawals w where w.flight = f.id
+                    order by w.id desc limit 1) as superseded_by
+                 from flights f where f.installation = $1 and f.flight_id = $2",
+                $crate::store::withdrawals::WITHDRAWN
+            )))
+            .bind($installation)
+            .bind($flight_id)
+            .fetch_optional(&mut *$tx)
+            .await?;
+            row.map(|r| {
+                Ok::<_, StoreError>($crate::store::withdrawals::Standing {
+                    flight: r.try_get("id")?,
+                    withdrawn: r.try_get::<i64, _>("withdrawn")? != 0,
+                    superseded_by: r.try_get("superseded_by")?,
+                })
+            })
+            .transpose()
+        }
+    };
 }
+pub(super) use standing;
 
-/// Appends one withdrawal (or restoration) row to the flight's history; its time.
-pub(super) async fn record(
-    tx: &mut sqlx::SqliteConnection,
-    flight: i64,
-    withdrawn: bool,
-    reason: &str,
-    superseded_by: Option<&str>,
-    actor: &str,
-) -> Result<String, StoreError> {
-    Ok(sqlx::query_scalar(
-        "insert into flight_withdrawals (flight, withdrawn, reason, superseded_by, actor)
-         values (?, ?, ?, ?, ?) returning at",
-    )
-    .bind(flight)
-    .bind(withdrawn)
-    .bind(reason)
-    .bind(superseded_by)
-    .bind(actor)
-    .fetch_one(&mut *tx)
-    .await?)
+/// Appends one withdrawal (or restoration) row to flight row `$flight`'s history in the
+/// caller's transaction `$tx`; its time.
+macro_rules! record_withdrawal {
+    ($tx:expr, $flight:expr, $withdrawn:expr, $reason:expr, $superseded_by:expr, $actor:expr $(,)?) => {
+        async {
+            let at: String = sqlx::query_scalar(
+                "insert into flight_withdrawals (flight, withdrawn, reason, superseded_by, actor)
+                 values ($1, $2, $3, $4, $5) returning at",
+            )
+            .bind($flight)
+            .bind(i64::from($withdrawn))
+            .bind($reason)
+            .bind($superseded_by)
+            .bind($actor)
+            .fetch_one(&mut *$tx)
+            .await?;
+            Ok::<_, StoreError>(at)
+        }
+    };
 }
+pub(super) use record_withdrawal;
 
 impl Store {
     /// Withdraws or restores a flight in one `BEGIN IMMEDIATE` transaction.
@@ -121,48 +125,49 @@ impl Store {
         &self,
         request: &WithdrawalRequest<'_>,
     ) -> Result<WithdrawalOutcome, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let mut tx = pool.begin_with(BEGIN_WRITE).await?;
-        let Some(Standing {
-            flight, withdrawn, ..
-        }) = standing(&mut tx, request.installation, request.flight_id).await?
-        else {
-            return Ok(WithdrawalOutcome::UnknownFlight);
-        };
-        if withdrawn == request.withdrawn {
-            return Ok(WithdrawalOutcome::Unchanged);
-        }
-        if let Some(successor) = request.superseded_by {
-            let exists: Option<i64> = sqlx::query_scalar(
-                "select 1 from flights where installation = ? and flight_id = ? and flight_id <> ?",
+        on_backend!(self, |pool, sql| {
+            let mut tx = pool.begin_write().await?;
+            let Some(Standing {
+                flight, withdrawn, ..
+            }) = standing!(tx, request.installation, request.flight_id).await?
+            else {
+                return Ok(WithdrawalOutcome::UnknownFlight);
+            };
+            if withdrawn == request.withdrawn {
+                return Ok(WithdrawalOutcome::Unchanged);
+            }
+            if let Some(successor) = request.superseded_by {
+                let exists: Option<i32> = sqlx::query_scalar(
+                "select 1 from flights where installation = $1 and flight_id = $2 and flight_id <> $3",
             )
             .bind(request.installation)
             .bind(successor)
             .bind(request.flight_id)
             .fetch_optional(&mut *tx)
             .await?;
-            if exists.is_none() {
-                return Ok(WithdrawalOutcome::UnknownSuccessor);
+                if exists.is_none() {
+                    return Ok(WithdrawalOutcome::UnknownSuccessor);
+                }
             }
-        }
-        let at = record(
-            &mut tx,
-            flight,
-            request.withdrawn,
-            request.reason,
-            request.superseded_by,
-            request.actor,
-        )
-        .await?;
-        tx.commit().await?;
-        Ok(WithdrawalOutcome::Done(Withdrawal {
-            flight_id: request.flight_id.to_string(),
-            withdrawn: request.withdrawn,
-            reason: request.reason.to_string(),
-            superseded_by: request.superseded_by.map(str::to_string),
-            actor: request.actor.to_string(),
-            at,
-        }))
+            let at = record_withdrawal!(
+                tx,
+                flight,
+                request.withdrawn,
+                request.reason,
+                request.superseded_by,
+                request.actor,
+            )
+            .await?;
+            tx.commit().await?;
+            Ok(WithdrawalOutcome::Done(Withdrawal {
+                flight_id: request.flight_id.to_string(),
+                withdrawn: request.withdrawn,
+                reason: request.reason.to_string(),
+                superseded_by: request.superseded_by.map(str::to_string),
+                actor: request.actor.to_string(),
+                at,
+            }))
+        })
     }
 
     /// The withdrawals and restorations of one flight, oldest first; `None` where the flight
@@ -172,37 +177,40 @@ impl Store {
         installation: &str,
         flight_id: &str,
     ) -> Result<Option<Vec<Withdrawal>>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        let flight: Option<i64> =
-            sqlx::query_scalar("select id from flights where installation = ? and flight_id = ?")
-                .bind(installation)
-                .bind(flight_id)
-                .fetch_optional(pool)
-                .await?;
-        let Some(flight) = flight else {
-            return Ok(None);
-        };
-        let rows = sqlx::query(
-            "select f.flight_id, w.withdrawn, w.reason, w.superseded_by, w.actor, w.at
+        on_backend!(self, |pool, sql| {
+            let flight: Option<i64> = sqlx::query_scalar(
+                "select id from flights where installation = $1 and flight_id = $2",
+            )
+            .bind(installation)
+            .bind(flight_id)
+            .fetch_optional(pool)
+            .await?;
+            let Some(flight) = flight else {
+                return Ok(None);
+            };
+            let rows = sqlx::query(
+                "select f.flight_id, w.withdrawn, w.reason, w.superseded_by, w.actor, w.at
              from flight_withdrawals w join flights f on f.id = w.flight
-             where w.flight = ? order by w.id",
-        )
-        .bind(flight)
-        .fetch_all(pool)
-        .await?;
-        rows.iter().map(decode).collect::<Result<_, _>>().map(Some)
+             where w.flight = $1 order by w.id",
+            )
+            .bind(flight)
+            .fetch_all(pool)
+            .await?;
+            rows.iter().map(decode).collect::<Result<_, _>>().map(Some)
+        })
     }
 
     /// The flight ids of the installation that are withdrawn now.
     pub async fn withdrawn_flights(&self, installation: &str) -> Result<Vec<String>, StoreError> {
-        let Backend::Sqlite(pool) = &self.backend;
-        Ok(sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
-            "select f.flight_id from flights f where f.installation = ? and {WITHDRAWN} = 1
+        on_backend!(self, |pool, sql| {
+            Ok(sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+                "select f.flight_id from flights f where f.installation = $1 and {WITHDRAWN} = 1
              order by f.day, f.flight_id"
-        )))
-        .bind(installation)
-        .fetch_all(pool)
-        .await?)
+            )))
+            .bind(installation)
+            .fetch_all(pool)
+            .await?)
+        })
     }
 }
 

@@ -1,0 +1,221 @@
+//! Scale-out (issue 13) with the real binary: two `dgcal serve` processes on one PostgreSQL
+//! database, flights posted to both at once, one killed with SIGKILL while it runs a job.
+//! Every acknowledged flight ends `succeeded` exactly once, with the same result as on SQLite.
+//!
+//! Needs a server: `POSTGRES_TEST_URL` (`.ci/run` starts a throw-away cluster with
+//! `tests/postgres.sh`). Without it the test says so and passes.
+
+mod service_support;
+
+use std::net::TcpListener;
+use std::process::{Child, Command, Stdio};
+use std::str::FromStr;
+use std::time::Duration;
+
+use serde_json::Value;
+use service_support::{into_json, sxb_named, wait_for_job};
+use sqlx::postgres::PgConnectOptions;
+
+const INSTALLATION: &str = "sxb-scale";
+const FLIGHTS: usize = 24;
+
+fn flight(flight_id: &str) -> Value {
+    let mut doc = sxb_named("sxb-wsmart");
+    doc["installation"] = INSTALLATION.into();
+    doc["flight_id"] = flight_id.into();
+    doc
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn start(db: &str, port: u16) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_dgcal"))
+        .args([
+            "serve",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--database",
+            db,
+        ])
+        .env("DGCAL_WORKERS", "1")
+        .env("DGCAL_POLL_INTERVAL_MS", "200")
+        // A short lease, so that the survivor takes the dead instance's job back quickly.
+        .env("DGCAL_JOB_LEASE_MS", "1500")
+        .env("DGCAL_LOG_FILTER", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("the dgcal binary starts")
+}
+
+async fn wait_ready(client: &reqwest::Client, base: &str, child: &mut Child) {
+    for _ in 0..1000 {
+        if let Ok(response) = client.get(format!("{base}/readyz")).send().await
+            && response.status() == 200
+        {
+            return;
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "dgcal serve exited early"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    panic!("dgcal serve did not become ready");
+}
+
+/// A new empty database on the test server; its URL.
+async fn fresh_database(server: &str) -> String {
+    let name = format!("dgcal_instances_{}", std::process::id());
+    let admin = sqlx::PgPool::connect(server).await.unwrap();
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "drop database if exists {name}"
+    )))
+    .execute(&admin)
+    .await
+    .unwrap();
+    sqlx::query(sqlx::AssertSqlSafe(format!("create database {name}")))
+        .execute(&admin)
+        .await
+        .unwrap();
+    admin.close().await;
+    let options = PgConnectOptions::from_str(server).unwrap();
+    format!(
+        "postgres://{}@{}:{}/{name}",
+        options.get_username(),
+        options.get_host(),
+        options.get_port()
+    )
+}
+
+async fn post_all(client: reqwest::Client, base: String, ids: Vec<String>) -> Vec<(String, i64)> {
+    let mut acknowledged = Vec::new();
+    for id in ids {
+        let response = client
+            .post(format!("{base}/v1/installations/{INSTALLATION}/flights"))
+            .json(&flight(&id))
+            .send()
+            .await
+            .unwrap();
+        let (status, body) = into_json(response).await;
+        assert_eq!(status, 202, "{body}");
+        acknowledged.push((id, body["job"].as_i64().unwrap()));
+    }
+    acknowledged
+}
+
+async fn latest_result(client: &reqwest::Client, base: &str, flight_id: &str) -> Value {
+    let response = client
+        .get(format!(
+            "{base}/v1/installations/{INSTALLATION}/flights/{flight_id}/result"
+        ))
+        .send()
+        .await
+        .unwrap();
+    let (status, body) = into_json(response).await;
+    assert_eq!(status, 200, "{body}");
+    body
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_instances_one_killed_every_flight_once_and_as_on_sqlite() {
+    let Some(server) = std::env::var("POSTGRES_TEST_URL")
+        .ok()
+        .filter(|s| !s.is_empty())
+    else {
+        eprintln!("SKIPPED: POSTGRES_TEST_URL is not set (`.ci/run` sets it)");
+        return;
+    };
+    let db = fresh_database(&server).await;
+    let client = reqwest::Client::new();
+    let (port_a, port_b) = (free_port(), free_port());
+    let (base_a, base_b) = (
+        format!("http://127.0.0.1:{port_a}"),
+        format!("http://127.0.0.1:{port_b}"),
+    );
+    // Started together: the migrations run once, under sqlx's advisory lock.
+    let mut a = start(&db, port_a);
+    let mut b = start(&db, port_b);
+    wait_ready(&client, &base_a, &mut a).await;
+    wait_ready(&client, &base_b, &mut b).await;
+
+    let ids: Vec<String> = (0..FLIGHTS).map(|i| format!("p{i}")).collect();
+    let (to_a, to_b): (Vec<_>, Vec<_>) = ids
+        .iter()
+        .cloned()
+        .partition(|id| id.trim_start_matches('p').parse::<usize>().unwrap() % 2 == 0);
+    let (acked_a, acked_b) = tokio::join!(
+        post_all(client.clone(), base_a.clone(), to_a),
+        post_all(client.clone(), base_b.clone(), to_b)
+    );
+    let acknowledged: Vec<(String, i64)> = acked_a.into_iter().chain(acked_b).collect();
+    assert_eq!(acknowledged.len(), FLIGHTS);
+
+    // SIGKILL instance A while it holds a job: its lease lapses and B takes the job back.
+    let pool = sqlx::PgPool::connect(&db).await.unwrap();
+    let owner = format!("%:{}:%", a.id());
+    let mut held = 0i64;
+    for _ in 0..2000 {
+        held = sqlx::query_scalar(
+            "select count(*) from jobs where state = 'running' and lease_owner like $1",
+        )
+        .bind(&owner)
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+        if held > 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    assert!(held > 0, "instance A never ran a job");
+    a.kill().unwrap();
+    a.wait().unwrap();
+
+    for (flight_id, job) in &acknowledged {
+        let done = wait_for_job(&client, &base_b, *job).await;
+        assert_eq!(done["state"], "succeeded", "{flight_id}: {done}");
+    }
+    // Exactly once: one job and one result per flight, nothing left running.
+    let per_flight: Vec<(i64, i64)> = sqlx::query_as(
+        "select (select count(*) from jobs j where j.flight = f.id),
+                (select count(*) from results r where r.flight = f.id)
+         from flights f order by f.id",
+    )
+    .fetch_all(&pool)
+    .await
+    .unwrap();
+    assert_eq!(per_flight.len(), FLIGHTS);
+    assert!(per_flight.iter().all(|c| *c == (1, 1)), "{per_flight:?}");
+    let retaken: i64 = sqlx::query_scalar("select count(*) from jobs where attempts > 1")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert!(retaken >= 1, "the killed instance's job ran again on B");
+    pool.close().await;
+
+    // The same flights on SQLite give the same results.
+    let dir = tempfile::tempdir().unwrap();
+    let sqlite = format!("sqlite://{}", dir.path().join("ref.sqlite3").display());
+    let port_s = free_port();
+    let base_s = format!("http://127.0.0.1:{port_s}");
+    let mut s = start(&sqlite, port_s);
+    wait_ready(&client, &base_s, &mut s).await;
+    let reference = post_all(client.clone(), base_s.clone(), ids.clone()).await;
+    for (flight_id, job) in &reference {
+        wait_for_job(&client, &base_s, *job).await;
+        let on_postgres = latest_result(&client, &base_b, flight_id).await;
+        let on_sqlite = latest_result(&client, &base_s, flight_id).await;
+        assert_eq!(on_postgres, on_sqlite, "{flight_id}");
+    }
+    for child in [&mut b, &mut s] {
+        child.kill().unwrap();
+        child.wait().unwrap();
+    }
+}
