@@ -11,7 +11,9 @@
 //! query of the installation's stability version).
 //!
 //! `cargo bench --bench stability_store`; `DGCAL_BENCH_DAYS=365` for a quicker run,
-//! `DGCAL_BENCH_DB=FILE` to keep the database (a FILE that exists is measured without seeding).
+//! `DGCAL_BENCH_DB=FILE` to keep the database (a FILE that exists is measured without seeding),
+//! `BENCH_POSTGRES_URL=postgres://…` to measure the same on PostgreSQL (an empty database is
+//! seeded, a seeded one measured as it is).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -153,19 +155,28 @@ fn bench(c: &mut Criterion) {
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| dir.path().join("bench.sqlite3"));
     settings.database_url = format!("sqlite://{}", file.display());
+    // BENCH_POSTGRES_URL=postgres://… measures the same on PostgreSQL (issue 13): an empty
+    // database is seeded, a seeded one measured as it is.
+    let postgres = std::env::var("BENCH_POSTGRES_URL")
+        .ok()
+        .filter(|u| !u.is_empty());
+    if let Some(url) = &postgres {
+        settings.database_url.clone_from(url);
+    }
     settings.workers = 1;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
         .expect("runtime");
     // An existing DGCAL_BENCH_DB is measured as it is (profiling without seeding again).
-    let reuse = file.exists();
+    let exists = postgres.is_none() && file.exists();
     let store = rt.block_on(async {
         let store = Store::connect(&settings.database_url)
             .await
             .expect("database");
+        let reuse = exists || (postgres.is_some() && store.count_flights().await.unwrap_or(0) > 0);
         if reuse {
-            eprintln!("measuring the existing {}", file.display());
+            eprintln!("measuring the existing {}", settings.database_url);
         } else {
             seed(&store, n).await;
         }

@@ -3,6 +3,7 @@
 pub mod adjust;
 pub mod convert;
 pub mod export;
+pub mod migrate_store;
 pub mod serve;
 pub mod simulate;
 
@@ -31,6 +32,8 @@ pub enum Command {
     Convert(Box<convert::ConvertArgs>),
     /// Write a stored result in a production format (calibration XML, PAT-B, POSPac, IE).
     Export(export::ExportArgs),
+    /// Copy a whole store into an empty one (SQLite to PostgreSQL) and verify it.
+    MigrateStore(migrate_store::MigrateStoreArgs),
 }
 
 /// Runs the command line; the process exit code is the returned value.
@@ -42,5 +45,6 @@ pub fn run() -> std::process::ExitCode {
         Command::Simulate(args) => simulate::run(args),
         Command::Convert(args) => convert::run(*args),
         Command::Export(args) => export::run(args),
+        Command::MigrateStore(args) => migrate_store::run(args),
     }
 }

@@ -295,23 +295,16 @@ mod tests {
         assert!(bytes.len() < 600, "{} bytes", bytes.len());
     }
 
-    /// Migration 0007's table on a real SQLite file, against what the read used to search
-    /// for: the latest result's record of each flight, in flight order; an older result's
+    /// Migration 0007's table (and the PostgreSQL schema's triggers, where
+    /// `POSTGRES_TEST_URL` is set), against what the read used to search for: the latest result's record of each flight, in flight order; an older result's
     /// record written later (the backfill) does not displace it; a record rewritten in place
     /// (the forecast refresher) is read back; a withdrawn flight is left out until restored;
     /// a record of another format (deleted at start-up) is gone.
     #[tokio::test]
     async fn the_current_records_follow_results_rewrites_and_withdrawals() {
-        let dir = tempfile::tempdir().unwrap();
-        let url = format!("sqlite://{}", dir.path().join("t.sqlite3").display());
-        let store = Store::connect(&url).await.unwrap();
-        let pool = store.sqlite().unwrap();
-        let exec = |sql: String| async move {
-            sqlx::query(sqlx::AssertSqlSafe(sql))
-                .execute(pool)
-                .await
-                .unwrap()
-        };
+        let (store, _dir) = crate::store::testing::temp_store().await;
+        let store = &store;
+        let exec = |sql: String| async move { store.execute_raw(&sql).await.unwrap() };
         let base: DayRecord = serde_json::from_value(full_record()).unwrap();
         let record = |tag: &str| DayRecord {
             flight_id: Some(tag.to_string()),
@@ -321,7 +314,7 @@ mod tests {
         for f in 1..=3 {
             exec(format!(
                 "insert into flights (id, installation, flight_id, day, angle_unit, document, sha256)
-                 values ({f}, 'a', 'f{f}', '2001-02-18', 'gon', x'00', '')"
+                 values ({f}, 'a', 'f{f}', '2001-02-18', 'gon', '{{}}', '')"
             ))
             .await;
         }
@@ -334,11 +327,12 @@ mod tests {
             ))
         };
         let write = |id: i64, r: DayRecord| async move {
-            let mut tx = pool.begin().await.unwrap();
-            insert_day_record!(tx, id, Some(&encode(&r).unwrap()))
-                .await
-                .unwrap();
-            tx.commit().await.unwrap();
+            let bytes = encode(&r).unwrap();
+            on_backend!(store, |pool, sql| {
+                let mut tx = pool.begin().await.unwrap();
+                insert_day_record!(tx, id, Some(&bytes)).await.unwrap();
+                tx.commit().await.unwrap();
+            })
         };
         // Both reads: with result ids (the refresher's) and in one row (the report's).
         let read = || async {

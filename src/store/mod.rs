@@ -30,6 +30,7 @@ mod jobs;
 pub(crate) mod results;
 pub mod sources;
 pub mod stability;
+pub mod transfer;
 pub mod webhooks;
 pub mod withdrawals;
 
@@ -332,11 +333,12 @@ impl Store {
         }
     }
 
-    /// Runs one statement as written, on either backend (tests that tamper with rows).
+    /// Runs statements as written (`;`-separated, no parameters), on either backend (tests
+    /// that tamper with rows). Returns the rows they changed.
     #[doc(hidden)]
-    pub async fn execute_raw(&self, statement: &str) -> Result<u64, StoreError> {
-        on_backend!(self, |pool, sql| Ok(sqlx::query(sqlx::AssertSqlSafe(
-            statement.to_string()
+    pub async fn execute_raw(&self, statements: &str) -> Result<u64, StoreError> {
+        on_backend!(self, |pool, sql| Ok(sqlx::raw_sql(sqlx::AssertSqlSafe(
+            statements.to_string()
         ))
         .execute(pool)
         .await?
