@@ -256,8 +256,16 @@ impl Store {
             if let Some(notify) = sql.notify_jobs {
                 sqlx::query(notify).execute(&mut *tx).await?;
             }
-            // Acknowledge only what lands in the file a restart opens.
+            // Acknowledge only what lands in the file a restart opens (or, on PostgreSQL, in
+            // the database this instance opened).
             self.check_file()?;
+            if self.identity.is_some() {
+                let found: String =
+                    sqlx::query_scalar("select uuid from service_identity where id = 1")
+                        .fetch_one(&mut *tx)
+                        .await?;
+                self.check_identity(&found)?;
+            }
             self.faults.check(super::faults::FaultPoint::Ingest)?;
             tx.commit().await?;
             Ok(IngestOutcome::Queued(job))
@@ -492,6 +500,32 @@ pub(crate) mod tests {
             Ok(n) => assert_eq!(n, 0, "rolled back"),
             Err(e) => assert!(e.to_string().contains("no such table"), "{e}"),
         }
+        assert!(store.ready().await.is_err());
+    }
+
+    /// PostgreSQL's counterpart of the deleted file: a database whose identity is no longer
+    /// the one opened (restored or replaced under the instance) fails readiness and refuses
+    /// ingest as transient, storing nothing. On SQLite the file identity covers it.
+    #[tokio::test]
+    async fn an_ingest_into_a_replaced_postgres_database_is_refused() {
+        let (store, _dir) = temp_store().await;
+        if store.postgres().is_none() {
+            return;
+        }
+        store.ready().await.unwrap();
+        store
+            .execute_raw("update service_identity set uuid = 'restored-elsewhere'")
+            .await
+            .unwrap();
+        let e = store
+            .ingest_flight(&new_flight("f1", "2001-01-29", b"{}", "aa"), 10, 3)
+            .await
+            .unwrap_err();
+        assert!(
+            e.is_retryable() && e.to_string().contains("not the one"),
+            "{e}"
+        );
+        assert_eq!(store.count_flights().await.unwrap(), 0, "rolled back");
         assert!(store.ready().await.is_err());
     }
 

@@ -140,6 +140,11 @@ pub struct Store {
     instance: Arc<str>,
     /// How long a claimed job stays this process's without a renewal.
     lease: Duration,
+    /// PostgreSQL: the database's identity (`service_identity.uuid`) as opened. A database
+    /// replaced under the running instance (a restore, a failover to the wrong server) no
+    /// longer has it: readiness fails and ingest is not acknowledged, as with a replaced
+    /// SQLite file.
+    identity: Option<Arc<str>>,
 }
 
 /// A name for this process's leases: host and pid for the operator reading `jobs`, a random
@@ -251,6 +256,7 @@ impl Store {
             faults: Arc::default(),
             instance: instance_name(),
             lease: JOB_LEASE,
+            identity: None,
         })
     }
 
@@ -269,12 +275,18 @@ impl Store {
             .connect_with(options)
             .await?;
         PG_MIGRATOR.run(&pool).await?;
-        Ok(Self {
+        let store = Self {
             backend: Backend::Postgres(pool),
             file: None,
             faults: Arc::default(),
             instance: instance_name(),
             lease: JOB_LEASE,
+            identity: None,
+        };
+        let identity = store.identity().await?;
+        Ok(Self {
+            identity: Some(identity.into()),
+            ..store
         })
     }
 
@@ -386,6 +398,18 @@ impl Store {
         .await?))
     }
 
+    /// Fails where `found` (the `service_identity.uuid` read now) is not the identity of the
+    /// PostgreSQL database opened at start-up.
+    fn check_identity(&self, found: &str) -> Result<(), StoreError> {
+        match &self.identity {
+            Some(opened) if **opened != *found => Err(StoreError::Unavailable(format!(
+                "the database is not the one this instance opened (service identity {found}, \
+                 opened {opened}): replaced or restored under the running service"
+            ))),
+            _ => Ok(()),
+        }
+    }
+
     /// Fails while the database file is not the one opened at start-up (deleted, moved or
     /// replaced): writes would go to an unlinked inode and be lost at the next restart.
     pub fn check_file(&self) -> Result<(), StoreError> {
@@ -440,6 +464,13 @@ impl Store {
             }
             self.faults.check(faults::FaultPoint::Probe)?;
             let mut tx = pool.begin_write().await?;
+            if self.identity.is_some() {
+                let found: String =
+                    sqlx::query_scalar("select uuid from service_identity where id = 1")
+                        .fetch_one(&mut *tx)
+                        .await?;
+                self.check_identity(&found)?;
+            }
             sqlx::query(sqlx::AssertSqlSafe(format!(
                 "update write_probe set at = {} where id = 1",
                 sql.now

@@ -12,6 +12,9 @@ use sqlx::Row;
 use super::dialect::on_backend;
 use super::{Backend, Store, StoreError};
 
+/// Rows read at once: a page of flights with their documents stays some megabytes.
+const PAGE: usize = 256;
+
 /// The copied tables in foreign-key order, each with the order its rows are compared in.
 const TABLES: &[(&str, &str)] = &[
     ("installations", "name"),
@@ -158,17 +161,25 @@ impl Store {
         Ok(rows.into_iter().map(|(n, t)| (n, kind_of(&t))).collect())
     }
 
-    /// Every row of `table` (the named columns, by `order`), values typed by `columns`.
+    /// One page of the rows of `table` (the named columns, by `order`): at most [`PAGE`]
+    /// rows from `offset`, values typed by `columns`. Stores are copied and checked page by
+    /// page, so memory stays bounded whatever the store's size.
     async fn rows(
         &self,
         table: &str,
         order: &str,
         columns: &[(String, Kind)],
+        offset: usize,
     ) -> Result<Vec<Vec<Value>>, StoreError> {
         let names: Vec<&str> = columns.iter().map(|(n, _)| n.as_str()).collect();
-        let select = format!("select {} from {table} order by {order}", names.join(", "));
+        let select = format!(
+            "select {} from {table} order by {order} limit $1 offset $2",
+            names.join(", ")
+        );
         on_backend!(self, |pool, sql| {
             let rows = sqlx::query(sqlx::AssertSqlSafe(select))
+                .bind(PAGE as i64)
+                .bind(offset as i64)
                 .fetch_all(pool)
                 .await?;
             rows.iter()
@@ -196,16 +207,23 @@ impl Store {
         order: &str,
         columns: &[(String, Kind)],
     ) -> Result<TableCheck, StoreError> {
-        let rows = self.rows(table, order, columns).await?;
         let mut hash = Sha256::new();
-        for row in &rows {
-            for value in row {
-                value.digest(&mut hash);
+        let mut count = 0;
+        loop {
+            let rows = self.rows(table, order, columns, count).await?;
+            if rows.is_empty() {
+                break;
             }
+            for row in &rows {
+                for value in row {
+                    value.digest(&mut hash);
+                }
+            }
+            count += rows.len();
         }
         Ok(TableCheck {
             table: table.to_string(),
-            rows: rows.len() as u64,
+            rows: count as u64,
             sha256: hex::encode(hash.finalize()),
         })
     }
@@ -228,57 +246,64 @@ impl Store {
         if present > 0 {
             return Err(TransferError::TargetNotEmpty(present));
         }
-        let mut plan = Vec::new();
-        for (table, order) in TABLES {
-            let columns = source.columns(table).await?;
-            let rows = source.rows(table, order, &columns).await?;
-            plan.push((*table, columns, rows));
-        }
         let postgres = matches!(self.backend, Backend::Postgres(_));
         on_backend!(self, |pool, sql| {
             use super::dialect::WritePool;
             let mut tx = pool.begin_write().await?;
-            for (table, columns, rows) in &plan {
+            for (table, order) in TABLES {
+                let columns = source.columns(table).await?;
                 let names: Vec<&str> = columns.iter().map(|(n, _)| n.as_str()).collect();
                 // Self-references go in after every row is there.
                 let deferred = (*table == "installations")
                     .then(|| names.iter().position(|n| *n == "supersedes"))
                     .flatten();
+                let mut supersessions = Vec::new();
                 // Bound parameters per statement stay under SQLite's 32766.
                 let per_statement = (30_000 / names.len().max(1)).max(1);
-                for chunk in rows.chunks(per_statement) {
-                    let mut insert = sqlx::QueryBuilder::new(format!(
-                        "insert into {table} ({}) ",
-                        names.join(", ")
-                    ));
-                    insert.push_values(chunk, |mut b, row| {
-                        for (i, value) in row.iter().enumerate() {
-                            if Some(i) == deferred {
-                                b.push_bind(None::<String>);
-                                continue;
+                let mut copied = 0;
+                loop {
+                    let rows = source.rows(table, order, &columns, copied).await?;
+                    if rows.is_empty() {
+                        break;
+                    }
+                    copied += rows.len();
+                    if let Some(column) = deferred {
+                        for row in &rows {
+                            if let (Value::Text(Some(name)), Value::Text(Some(previous))) =
+                                (&row[0], &row[column])
+                            {
+                                supersessions.push((name.clone(), previous.clone()));
                             }
-                            match value {
-                                Value::Int(v) => b.push_bind(*v),
-                                Value::Real(v) => b.push_bind(*v),
-                                Value::Text(v) => b.push_bind(v.clone()),
-                                Value::Blob(v) => b.push_bind(v.clone()),
-                            };
-                        }
-                    });
-                    insert.build().execute(&mut *tx).await?;
-                }
-                if let Some(column) = deferred {
-                    for row in rows {
-                        if let (Value::Text(Some(name)), Value::Text(Some(previous))) =
-                            (&row[0], &row[column])
-                        {
-                            sqlx::query("update installations set supersedes = $1 where name = $2")
-                                .bind(previous)
-                                .bind(name)
-                                .execute(&mut *tx)
-                                .await?;
                         }
                     }
+                    for chunk in rows.chunks(per_statement) {
+                        let mut insert = sqlx::QueryBuilder::new(format!(
+                            "insert into {table} ({}) ",
+                            names.join(", ")
+                        ));
+                        insert.push_values(chunk, |mut b, row| {
+                            for (i, value) in row.iter().enumerate() {
+                                if Some(i) == deferred {
+                                    b.push_bind(None::<String>);
+                                    continue;
+                                }
+                                match value {
+                                    Value::Int(v) => b.push_bind(*v),
+                                    Value::Real(v) => b.push_bind(*v),
+                                    Value::Text(v) => b.push_bind(v.clone()),
+                                    Value::Blob(v) => b.push_bind(v.clone()),
+                                };
+                            }
+                        });
+                        insert.build().execute(&mut *tx).await?;
+                    }
+                }
+                for (name, previous) in &supersessions {
+                    sqlx::query("update installations set supersedes = $1 where name = $2")
+                        .bind(previous)
+                        .bind(name)
+                        .execute(&mut *tx)
+                        .await?;
                 }
                 // Identity columns continue after the copied ids.
                 if postgres && names.first() == Some(&"id") {
