@@ -117,7 +117,7 @@ impl Application {
             let notifications = self
                 .store
                 .clone()
-                .forward_job_notifications_owned(self.pool.waker(), shutdown.clone());
+                .forward_job_notifications(self.pool.waker(), shutdown.clone());
             tokio::spawn(notifications);
             tokio::spawn(self.pool.run(shutdown.clone()))
         } else {

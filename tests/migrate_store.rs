@@ -6,8 +6,9 @@
 //!
 //! Needs `POSTGRES_TEST_URL` (`.ci/run` sets it); without it the test says so and passes.
 
+mod service_support;
+
 use std::process::Command;
-use std::str::FromStr;
 
 use chrono::NaiveDate;
 use dgcal::flight::FlightDefaults;
@@ -17,31 +18,10 @@ use dgcal::store::webhooks::{Alert, AlertKind, NewWebhook, RetryPolicy};
 use dgcal::store::withdrawals::WithdrawalRequest;
 use dgcal::store::{IngestOutcome, NewFlight, ResultColumns, Store};
 use serde_json::Value;
-use sqlx::postgres::PgConnectOptions;
+use service_support::{fresh_postgres, postgres_test_server};
 
 const INSTALLATION: &str = "rmk-top30";
 const DAYS: usize = 3650;
-
-async fn fresh_postgres(server: &str, name: &str) -> String {
-    let admin = sqlx::PgPool::connect(server).await.unwrap();
-    for statement in [
-        format!("drop database if exists {name}"),
-        format!("create database {name}"),
-    ] {
-        sqlx::query(sqlx::AssertSqlSafe(statement))
-            .execute(&admin)
-            .await
-            .unwrap();
-    }
-    admin.close().await;
-    let o = PgConnectOptions::from_str(server).unwrap();
-    format!(
-        "postgres://{}@{}:{}/{name}",
-        o.get_username(),
-        o.get_host(),
-        o.get_port()
-    )
-}
 
 /// `dgcal migrate-store`: its exit status and stdout (the verification) or stderr.
 fn migrate(from: &str, to: &str) -> (bool, String) {
@@ -187,10 +167,7 @@ fn checks(report: &str) -> Vec<(String, u64, String)> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_ten_year_store_moves_to_postgres_and_back_verified() {
-    let Some(server) = std::env::var("POSTGRES_TEST_URL")
-        .ok()
-        .filter(|s| !s.is_empty())
-    else {
+    let Some(server) = postgres_test_server() else {
         eprintln!("SKIPPED: POSTGRES_TEST_URL is not set (`.ci/run` sets it)");
         return;
     };

@@ -7,99 +7,30 @@
 
 mod service_support;
 
-use std::net::TcpListener;
-use std::process::{Child, Command, Stdio};
-use std::str::FromStr;
 use std::time::Duration;
 
 use serde_json::Value;
-use service_support::{into_json, sxb_named, wait_for_job};
-use sqlx::postgres::PgConnectOptions;
+use service_support::{
+    free_port, fresh_postgres, into_json, postgres_test_server, spawn_serve, sxb_flight,
+    wait_for_job, wait_ready,
+};
 
 const INSTALLATION: &str = "sxb-scale";
 const FLIGHTS: usize = 24;
 
-fn flight(flight_id: &str) -> Value {
-    let mut doc = sxb_named("sxb-wsmart");
-    doc["installation"] = INSTALLATION.into();
-    doc["flight_id"] = flight_id.into();
-    doc
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn start(db: &str, port: u16) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_dgcal"))
-        .args([
-            "serve",
-            "--listen",
-            &format!("127.0.0.1:{port}"),
-            "--database",
-            db,
-        ])
-        .env("DGCAL_WORKERS", "1")
-        .env("DGCAL_POLL_INTERVAL_MS", "200")
-        // A short lease, so that the survivor takes the dead instance's job back quickly.
-        .env("DGCAL_JOB_LEASE_MS", "1500")
-        .env("DGCAL_LOG_FILTER", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("the dgcal binary starts")
-}
-
-async fn wait_ready(client: &reqwest::Client, base: &str, child: &mut Child) {
-    for _ in 0..1000 {
-        if let Ok(response) = client.get(format!("{base}/readyz")).send().await
-            && response.status() == 200
-        {
-            return;
-        }
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "dgcal serve exited early"
-        );
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    panic!("dgcal serve did not become ready");
-}
-
-/// A new empty database on the test server; its URL.
-async fn fresh_database(server: &str) -> String {
-    let name = format!("dgcal_instances_{}", std::process::id());
-    let admin = sqlx::PgPool::connect(server).await.unwrap();
-    sqlx::query(sqlx::AssertSqlSafe(format!(
-        "drop database if exists {name}"
-    )))
-    .execute(&admin)
-    .await
-    .unwrap();
-    sqlx::query(sqlx::AssertSqlSafe(format!("create database {name}")))
-        .execute(&admin)
-        .await
-        .unwrap();
-    admin.close().await;
-    let options = PgConnectOptions::from_str(server).unwrap();
-    format!(
-        "postgres://{}@{}:{}/{name}",
-        options.get_username(),
-        options.get_host(),
-        options.get_port()
-    )
-}
+/// Two instances' settings: a short lease, so that the survivor takes the dead instance's
+/// job back quickly.
+const INSTANCE: &[(&str, &str)] = &[
+    ("DGCAL_POLL_INTERVAL_MS", "200"),
+    ("DGCAL_JOB_LEASE_MS", "1500"),
+];
 
 async fn post_all(client: reqwest::Client, base: String, ids: Vec<String>) -> Vec<(String, i64)> {
     let mut acknowledged = Vec::new();
     for id in ids {
         let response = client
             .post(format!("{base}/v1/installations/{INSTALLATION}/flights"))
-            .json(&flight(&id))
+            .json(&sxb_flight(INSTALLATION, &id))
             .send()
             .await
             .unwrap();
@@ -125,14 +56,11 @@ async fn latest_result(client: &reqwest::Client, base: &str, flight_id: &str) ->
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_instances_one_killed_every_flight_once_and_as_on_sqlite() {
-    let Some(server) = std::env::var("POSTGRES_TEST_URL")
-        .ok()
-        .filter(|s| !s.is_empty())
-    else {
+    let Some(server) = postgres_test_server() else {
         eprintln!("SKIPPED: POSTGRES_TEST_URL is not set (`.ci/run` sets it)");
         return;
     };
-    let db = fresh_database(&server).await;
+    let db = fresh_postgres(&server, &format!("dgcal_instances_{}", std::process::id())).await;
     let client = reqwest::Client::new();
     let (port_a, port_b) = (free_port(), free_port());
     let (base_a, base_b) = (
@@ -140,8 +68,8 @@ async fn two_instances_one_killed_every_flight_once_and_as_on_sqlite() {
         format!("http://127.0.0.1:{port_b}"),
     );
     // Started together: the migrations run once, under sqlx's advisory lock.
-    let mut a = start(&db, port_a);
-    let mut b = start(&db, port_b);
+    let mut a = spawn_serve(&db, port_a, INSTANCE);
+    let mut b = spawn_serve(&db, port_b, INSTANCE);
     wait_ready(&client, &base_a, &mut a).await;
     wait_ready(&client, &base_b, &mut b).await;
 
@@ -205,7 +133,7 @@ async fn two_instances_one_killed_every_flight_once_and_as_on_sqlite() {
     let sqlite = format!("sqlite://{}", dir.path().join("ref.sqlite3").display());
     let port_s = free_port();
     let base_s = format!("http://127.0.0.1:{port_s}");
-    let mut s = start(&sqlite, port_s);
+    let mut s = spawn_serve(&sqlite, port_s, INSTANCE);
     wait_ready(&client, &base_s, &mut s).await;
     let reference = post_all(client.clone(), base_s.clone(), ids.clone()).await;
     for (flight_id, job) in &reference {

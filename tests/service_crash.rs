@@ -4,65 +4,15 @@
 
 mod service_support;
 
-use std::net::TcpListener;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
-use serde_json::Value;
-use service_support::{expected_state, into_json, sxb_named, wait_for_job};
+use service_support::{
+    expected_state, free_port, into_json, spawn_serve, sxb_flight, wait_for_job, wait_ready,
+};
 
 const INSTALLATION: &str = "sxb-crash";
 const FLIGHTS: usize = 40;
-
-/// The SXB block with tie points (tens of ms per adjustment), re-labelled.
-fn flight(flight_id: &str) -> Value {
-    let mut doc = sxb_named("sxb-wsmart");
-    doc["installation"] = INSTALLATION.into();
-    doc["flight_id"] = flight_id.into();
-    doc
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn start(db: &str, port: u16) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_dgcal"))
-        .args([
-            "serve",
-            "--listen",
-            &format!("127.0.0.1:{port}"),
-            "--database",
-            db,
-        ])
-        .env("DGCAL_WORKERS", "1")
-        .env("DGCAL_POLL_INTERVAL_MS", "20")
-        .env("DGCAL_LOG_FILTER", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("the dgcal binary starts")
-}
-
-async fn wait_ready(client: &reqwest::Client, base: &str, child: &mut Child) {
-    for _ in 0..500 {
-        if let Ok(response) = client.get(format!("{base}/readyz")).send().await
-            && response.status() == 200
-        {
-            return;
-        }
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "dgcal serve exited early"
-        );
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    panic!("dgcal serve did not become ready");
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigkill_while_jobs_run_loses_nothing_and_runs_nothing_twice() {
@@ -72,11 +22,11 @@ async fn sigkill_while_jobs_run_loses_nothing_and_runs_nothing_twice() {
 
     let port = free_port();
     let base = format!("http://127.0.0.1:{port}");
-    let mut child = start(&db, port);
+    let mut child = spawn_serve(&db, port, &[("DGCAL_POLL_INTERVAL_MS", "20")]);
     wait_ready(&client, &base, &mut child).await;
     let mut acknowledged = Vec::new();
     for i in 0..FLIGHTS {
-        let doc = flight(&format!("k{i}"));
+        let doc = sxb_flight(INSTALLATION, &format!("k{i}"));
         let response = client
             .post(format!("{base}/v1/installations/{INSTALLATION}/flights"))
             .json(&doc)
@@ -117,9 +67,9 @@ async fn sigkill_while_jobs_run_loses_nothing_and_runs_nothing_twice() {
 
     let port = free_port();
     let base = format!("http://127.0.0.1:{port}");
-    let mut child = start(&db, port);
+    let mut child = spawn_serve(&db, port, &[("DGCAL_POLL_INTERVAL_MS", "20")]);
     wait_ready(&client, &base, &mut child).await;
-    let expected = expected_state(&flight("any"));
+    let expected = expected_state(&sxb_flight(INSTALLATION, "any"));
     for (flight_id, job) in &acknowledged {
         let done = wait_for_job(&client, &base, *job).await;
         assert_eq!(done["state"], expected, "{done}");

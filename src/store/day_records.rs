@@ -108,7 +108,8 @@ impl Store {
                 sqlx::query_as(sqlx::AssertSqlSafe(format!(
                     "select count(*), {}, {} from current_day_records
                  where installation = $1 and withdrawn = 0 and record is not null and format = $2",
-                    sql.concat_bytes, sql.concat_ids
+                    sql.concat_bytes("record"),
+                    sql.concat_ids("flight")
                 )))
                 .bind(installation)
                 .bind(DAY_RECORD_FORMAT)

@@ -18,10 +18,10 @@ pub(crate) struct Dialect {
     pub now: &'static str,
     /// `now + $N seconds`, with `{}` standing for the placeholder of an f64 parameter.
     now_plus: &'static str,
-    /// The concatenation of a bytea/blob column over a group, in one value.
-    pub concat_bytes: &'static str,
-    /// The concatenation of an integer column over a group as comma-separated text.
-    pub concat_ids: &'static str,
+    /// The concatenation of the bytea/blob column `{}` over a group, in one value.
+    concat_bytes: &'static str,
+    /// The concatenation of the integer column `{}` over a group as comma-separated text.
+    concat_ids: &'static str,
     /// Appended to a subquery that picks rows to update: rows another transaction holds are
     /// skipped instead of waited for (several instances leasing from one table).
     pub skip_locked: &'static str,
@@ -37,6 +37,16 @@ impl Dialect {
         self.now_plus.replace("{}", param)
     }
 
+    /// The bytes of `column` over a group, back to back, in one value.
+    pub fn concat_bytes(&self, column: &str) -> String {
+        self.concat_bytes.replace("{}", column)
+    }
+
+    /// The integers of `column` over a group as comma-separated text.
+    pub fn concat_ids(&self, column: &str) -> String {
+        self.concat_ids.replace("{}", column)
+    }
+
     /// Whether text parameter `param` is an element of the JSON array of text in `column`.
     pub fn json_array_contains(&self, column: &str, param: &str) -> String {
         self.json_array_contains
@@ -48,8 +58,8 @@ impl Dialect {
 pub(crate) const SQLITE: Dialect = Dialect {
     now: "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
     now_plus: "strftime('%Y-%m-%dT%H:%M:%fZ', 'now', printf('%+.3f seconds', {}))",
-    concat_bytes: "cast(group_concat(record, x'') as blob)",
-    concat_ids: "group_concat(flight)",
+    concat_bytes: "cast(group_concat({}, x'') as blob)",
+    concat_ids: "group_concat({})",
     skip_locked: "",
     notify_jobs: None,
     json_array_contains: "exists (select 1 from json_each({column}) e where e.value = {param})",
@@ -60,8 +70,8 @@ pub(crate) const SQLITE: Dialect = Dialect {
 pub(crate) const POSTGRES: Dialect = Dialect {
     now: "dgcal_now()",
     now_plus: "dgcal_now_plus({})",
-    concat_bytes: "string_agg(record, ''::bytea)",
-    concat_ids: "string_agg(flight::text, ',')",
+    concat_bytes: "string_agg({}, ''::bytea)",
+    concat_ids: "string_agg({}::text, ',')",
     skip_locked: " for update skip locked",
     notify_jobs: Some("select pg_notify('dgcal_jobs', '')"),
     json_array_contains: "{column}::jsonb ? {param}",

@@ -260,10 +260,9 @@ impl Store {
             // the database this instance opened).
             self.check_file()?;
             if self.identity.is_some() {
-                let found: String =
-                    sqlx::query_scalar("select uuid from service_identity where id = 1")
-                        .fetch_one(&mut *tx)
-                        .await?;
+                let found: String = sqlx::query_scalar(super::IDENTITY)
+                    .fetch_one(&mut *tx)
+                    .await?;
                 self.check_identity(&found)?;
             }
             self.faults.check(super::faults::FaultPoint::Ingest)?;

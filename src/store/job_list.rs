@@ -2,10 +2,8 @@
 //! by keyset (`before` = the last id of the previous page), so that a page stays right while
 //! new jobs arrive.
 
-use sqlx::Row;
-
 use super::dialect::on_backend;
-use super::jobs::{JobId, JobState, JobView};
+use super::jobs::{JOB_VIEW, JobId, JobState, JobView, job_view};
 use super::{Store, StoreError};
 
 /// Which jobs, and how many.
@@ -47,14 +45,12 @@ impl Store {
     /// page follows (returned as the second value).
     pub async fn list_jobs(&self, filter: &JobFilter) -> Result<(Vec<JobView>, bool), StoreError> {
         on_backend!(self, |pool, sql| {
-            let rows = sqlx::query(
-                "select j.id, j.state, j.attempts, j.error, j.options_override, j.created_at,
-                    j.started_at, j.finished_at, f.installation, f.flight_id
-             from jobs j join flights f on f.id = j.flight
-             where ($1 is null or j.state = $1) and ($2 is null or f.installation = $2)
-               and ($3 is null or j.created_at >= $3) and ($4 is null or j.id < $4)
-             order by j.id desc limit $5",
-            )
+            let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "{JOB_VIEW}
+                 where ($1 is null or j.state = $1) and ($2 is null or f.installation = $2)
+                   and ($3 is null or j.created_at >= $3) and ($4 is null or j.id < $4)
+                 order by j.id desc limit $5"
+            )))
             .bind(filter.state.map(state_name))
             .bind(&filter.installation)
             .bind(&filter.since)
@@ -66,26 +62,7 @@ impl Store {
             let jobs = rows
                 .iter()
                 .take(filter.limit as usize)
-                .map(|r| {
-                    let state: String = r.try_get("state")?;
-                    Ok(JobView {
-                        id: JobId(r.try_get("id")?),
-                        state: parse_job_state(&state)
-                            .ok_or_else(|| StoreError::corrupt("job state", state))?,
-                        installation: r.try_get("installation")?,
-                        flight_id: r.try_get("flight_id")?,
-                        attempts: r.try_get("attempts")?,
-                        error: r.try_get("error")?,
-                        options_override: r
-                            .try_get::<Option<String>, _>("options_override")?
-                            .map(|s| serde_json::from_str(&s))
-                            .transpose()
-                            .map_err(|e| StoreError::corrupt("rerun options", e))?,
-                        created_at: r.try_get("created_at")?,
-                        started_at: r.try_get("started_at")?,
-                        finished_at: r.try_get("finished_at")?,
-                    })
-                })
+                .map(job_view)
                 .collect::<Result<Vec<_>, StoreError>>()?;
             Ok((jobs, more))
         })

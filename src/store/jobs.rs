@@ -13,7 +13,7 @@ use std::time::Duration;
 use serde::Serialize;
 use sqlx::Row;
 
-use super::dialect::{WritePool, on_backend};
+use super::dialect::{StoreRow, WritePool, on_backend};
 use super::faults::FaultPoint;
 use super::flights::StoredFlight;
 use super::installations::InstallationSettings;
@@ -82,6 +82,32 @@ pub struct ClaimedJob {
     pub suspect: bool,
     /// Storage failures this job met so far (for its next delay).
     pub transient_failures: i64,
+}
+
+/// The columns [`job_view`] reads, over `jobs j` and its flight `f`.
+pub(super) const JOB_VIEW: &str = "select j.id, j.state, j.attempts, j.error, j.options_override,
+        j.created_at, j.started_at, j.finished_at, f.installation, f.flight_id
+    from jobs j join flights f on f.id = j.flight";
+
+/// A job as the API shows it, from a row of [`JOB_VIEW`].
+pub(super) fn job_view(r: &impl StoreRow) -> Result<JobView, StoreError> {
+    let state: String = r.col("state")?;
+    let options: Option<String> = r.col("options_override")?;
+    Ok(JobView {
+        id: JobId(r.col("id")?),
+        state: JobState::parse(&state)?,
+        installation: r.col("installation")?,
+        flight_id: r.col("flight_id")?,
+        attempts: r.col("attempts")?,
+        error: r.col("error")?,
+        options_override: options
+            .map(|s| serde_json::from_str(&s))
+            .transpose()
+            .map_err(|e| StoreError::corrupt("rerun options", e))?,
+        created_at: r.col("created_at")?,
+        started_at: r.col("started_at")?,
+        finished_at: r.col("finished_at")?,
+    })
 }
 
 /// `attempts` less the one given back, never below 0 (`max` of two values is spelled
@@ -275,7 +301,7 @@ impl Store {
     /// Returns (re-queued, failed).
     pub async fn requeue_orphans(&self) -> Result<(u64, u64), StoreError> {
         match self.backend {
-            super::Backend::Sqlite(_) => self.requeue_running(None).await,
+            super::Backend::Sqlite(_) => self.requeue_running(false).await,
             super::Backend::Postgres(_) => self.requeue_expired().await,
         }
     }
@@ -284,22 +310,23 @@ impl Store {
     /// database for longer than its lease); any instance may, any number of times.
     /// Returns (re-queued, failed).
     pub async fn requeue_expired(&self) -> Result<(u64, u64), StoreError> {
-        self.requeue_running(Some(())).await
+        self.requeue_running(true).await
     }
 
-    /// Re-queues running jobs, all of them or (`expired`) those whose lease lapsed. Where a
+    /// Re-queues running jobs: all of them, or (`expired_only`) those whose lease lapsed. Where a
     /// job ran alone in its process, the crash counts as one of its attempts (a job that keeps
     /// killing the process must not loop) and it fails once they are used up; where several
     /// ran in one process, none is blamed: each gets its attempt back and is marked suspect,
     /// to run alone next time.
-    async fn requeue_running(&self, expired: Option<()>) -> Result<(u64, u64), StoreError> {
+    async fn requeue_running(&self, expired_only: bool) -> Result<(u64, u64), StoreError> {
         on_backend!(self, |pool, sql| {
-            let orphan = match expired {
-                None => "state = 'running'".to_string(),
-                Some(()) => format!(
+            let orphan = if expired_only {
+                format!(
                     "state = 'running' and (lease_until is null or lease_until < {})",
                     sql.now
-                ),
+                )
+            } else {
+                "state = 'running'".to_string()
             };
             // Jobs per process: a job that ran alone is to blame for the crash.
             let alone = "(select count(*) from jobs o where o.state = 'running'
@@ -348,32 +375,11 @@ impl Store {
 
     pub async fn get_job(&self, id: JobId) -> Result<Option<JobView>, StoreError> {
         on_backend!(self, |pool, sql| {
-            let row = sqlx::query(
-                "select j.id, j.state, j.attempts, j.error, j.options_override, j.created_at,
-                    j.started_at, j.finished_at, f.installation, f.flight_id
-             from jobs j join flights f on f.id = j.flight where j.id = $1",
-            )
-            .bind(id.0)
-            .fetch_optional(pool)
-            .await?;
-            let Some(r) = row else { return Ok(None) };
-            let state: String = r.try_get("state")?;
-            Ok(Some(JobView {
-                id: JobId(r.try_get("id")?),
-                state: JobState::parse(&state)?,
-                installation: r.try_get("installation")?,
-                flight_id: r.try_get("flight_id")?,
-                attempts: r.try_get("attempts")?,
-                error: r.try_get("error")?,
-                options_override: r
-                    .try_get::<Option<String>, _>("options_override")?
-                    .map(|s| serde_json::from_str(&s))
-                    .transpose()
-                    .map_err(|e| StoreError::corrupt("rerun options", e))?,
-                created_at: r.try_get("created_at")?,
-                started_at: r.try_get("started_at")?,
-                finished_at: r.try_get("finished_at")?,
-            }))
+            let row = sqlx::query(sqlx::AssertSqlSafe(format!("{JOB_VIEW} where j.id = $1")))
+                .bind(id.0)
+                .fetch_optional(pool)
+                .await?;
+            row.as_ref().map(job_view).transpose()
         })
     }
 

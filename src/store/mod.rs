@@ -184,6 +184,9 @@ fn triple(r: &impl StoreRow, names: [&str; 3]) -> Result<Option<[f64; 3]>, Store
     })
 }
 
+/// The database's identity (migration 0004), read at start-up and checked against later.
+const IDENTITY: &str = "select uuid from service_identity where id = 1";
+
 /// Whether `url` names a PostgreSQL server (`postgres://` or `postgresql://`).
 pub fn is_postgres_url(url: &str) -> bool {
     url.starts_with("postgres://") || url.starts_with("postgresql://")
@@ -312,7 +315,7 @@ impl Store {
     /// SQLite (one process: ingest wakes its own workers) it returns at once. A lost
     /// connection is re-established by the listener; polling covers the gap.
     pub async fn forward_job_notifications(
-        &self,
+        self,
         waker: Arc<tokio::sync::Notify>,
         cancel: tokio_util::sync::CancellationToken,
     ) {
@@ -357,15 +360,6 @@ impl Store {
         .rows_affected()))
     }
 
-    /// [`Self::forward_job_notifications`] on an owned handle, for `tokio::spawn`.
-    pub async fn forward_job_notifications_owned(
-        self,
-        waker: Arc<tokio::sync::Notify>,
-        cancel: tokio_util::sync::CancellationToken,
-    ) {
-        self.forward_job_notifications(waker, cancel).await;
-    }
-
     /// Waits until no other instance holds `key`, then holds it until the guard drops.
     pub async fn exclusive(&self, key: &str) -> Result<Exclusive, StoreError> {
         match &self.backend {
@@ -391,16 +385,14 @@ impl Store {
 
     /// The database's own identity (migration 0004).
     pub async fn identity(&self) -> Result<String, StoreError> {
-        on_backend!(self, |pool, sql| Ok(sqlx::query_scalar(
-            "select uuid from service_identity where id = 1"
-        )
-        .fetch_one(pool)
-        .await?))
+        on_backend!(self, |pool, sql| Ok(sqlx::query_scalar(IDENTITY)
+            .fetch_one(pool)
+            .await?))
     }
 
     /// Fails where `found` (the `service_identity.uuid` read now) is not the identity of the
     /// PostgreSQL database opened at start-up.
-    fn check_identity(&self, found: &str) -> Result<(), StoreError> {
+    pub(crate) fn check_identity(&self, found: &str) -> Result<(), StoreError> {
         match &self.identity {
             Some(opened) if **opened != *found => Err(StoreError::Unavailable(format!(
                 "the database is not the one this instance opened (service identity {found}, \
@@ -465,10 +457,7 @@ impl Store {
             self.faults.check(faults::FaultPoint::Probe)?;
             let mut tx = pool.begin_write().await?;
             if self.identity.is_some() {
-                let found: String =
-                    sqlx::query_scalar("select uuid from service_identity where id = 1")
-                        .fetch_one(&mut *tx)
-                        .await?;
+                let found: String = sqlx::query_scalar(IDENTITY).fetch_one(&mut *tx).await?;
                 self.check_identity(&found)?;
             }
             sqlx::query(sqlx::AssertSqlSafe(format!(

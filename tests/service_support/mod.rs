@@ -254,3 +254,86 @@ pub fn assert_problem(status: u16, body: &Value, expected: u16, pointer: Option<
         assert_eq!(body["pointer"], pointer, "{body}");
     }
 }
+
+/// A free loopback port (nothing listens on it once this returns).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// `dgcal serve` as a child process on `port` over `db`: one worker, warnings only, output
+/// dropped; `env` adds or overrides `DGCAL_…` settings.
+pub fn spawn_serve(db: &str, port: u16, env: &[(&str, &str)]) -> std::process::Child {
+    std::process::Command::new(env!("CARGO_BIN_EXE_dgcal"))
+        .args([
+            "serve",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--database",
+            db,
+        ])
+        .env("DGCAL_WORKERS", "1")
+        .env("DGCAL_LOG_FILTER", "warn")
+        .envs(env.iter().copied())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("the dgcal binary starts")
+}
+
+/// Waits until the child's `/readyz` answers 200; fails if it exits first.
+pub async fn wait_ready(client: &reqwest::Client, base: &str, child: &mut std::process::Child) {
+    for _ in 0..1000 {
+        if let Ok(response) = client.get(format!("{base}/readyz")).send().await
+            && response.status() == 200
+        {
+            return;
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "dgcal serve exited early"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    panic!("dgcal serve did not become ready");
+}
+
+/// The SXB block with tie points (tens of ms per adjustment), re-labelled.
+pub fn sxb_flight(installation: &str, flight_id: &str) -> Value {
+    let mut doc = sxb_named("sxb-wsmart");
+    doc["installation"] = installation.into();
+    doc["flight_id"] = flight_id.into();
+    doc
+}
+
+/// The PostgreSQL server of the PostgreSQL tests (`POSTGRES_TEST_URL`, set by `.ci/run`).
+pub fn postgres_test_server() -> Option<String> {
+    std::env::var("POSTGRES_TEST_URL")
+        .ok()
+        .filter(|s| !s.is_empty())
+}
+
+/// A new, empty database `name` on `server` (dropped first if it exists); its URL.
+pub async fn fresh_postgres(server: &str, name: &str) -> String {
+    let admin = sqlx::PgPool::connect(server).await.unwrap();
+    for statement in [
+        format!("drop database if exists {name}"),
+        format!("create database {name}"),
+    ] {
+        sqlx::query(sqlx::AssertSqlSafe(statement))
+            .execute(&admin)
+            .await
+            .unwrap();
+    }
+    admin.close().await;
+    let o = <sqlx::postgres::PgConnectOptions as std::str::FromStr>::from_str(server).unwrap();
+    format!(
+        "postgres://{}@{}:{}/{name}",
+        o.get_username(),
+        o.get_host(),
+        o.get_port()
+    )
+}
