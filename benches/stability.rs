@@ -18,7 +18,7 @@ fn ten_years() -> (Vec<DayRecord>, Vec<Event>) {
             DayRecord {
                 installation: "bench".into(),
                 day: start + Days::new(k),
-                flight_id: Some(format!("f{k}")),
+                flight_id: Some(format!("f{k}").into()),
                 source: "dgcal".into(),
                 boresight_rad: [0.4859 + noise[0], 0.0628 + noise[1], -0.1294 + noise[2]]
                     .map(|v| v * gon),

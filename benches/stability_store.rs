@@ -15,6 +15,10 @@
 //! `BENCH_POSTGRES_URL=postgres://…` to measure the same on PostgreSQL (an empty database is
 //! seeded, a seeded one measured as it is).
 
+// The service's allocator (src/main.rs), so that the figures are the service's.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -176,7 +180,19 @@ fn bench(c: &mut Criterion) {
             .expect("database");
         let reuse = exists || (postgres.is_some() && store.count_flights().await.unwrap_or(0) > 0);
         if reuse {
-            eprintln!("measuring the existing {}", settings.database_url);
+            // As the server does at start-up: records of an older layout are derived again
+            // from their results, and their forecasts computed again.
+            let backfilled = store.backfill_day_records().await.expect("backfill");
+            let refresher = ForecastRefresher::new(
+                store.clone(),
+                FlightDefaults::default(),
+                Default::default(),
+            );
+            let refreshed = refresher.refresh_now(INSTALLATION).await.expect("refresh");
+            eprintln!(
+                "measuring the existing {} ({backfilled} day records derived again, {} forecasts)",
+                settings.database_url, refreshed.computed
+            );
         } else {
             seed(&store, n).await;
         }

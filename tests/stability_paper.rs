@@ -470,7 +470,7 @@ fn synthetic(
             DayRecord {
                 installation: "synthetic".into(),
                 day: start + Days::new(k as u64),
-                flight_id: Some(format!("f{k}")),
+                flight_id: Some(format!("f{k}").into()),
                 source: "dgcal".into(),
                 boresight_rad: std::array::from_fn(|i| {
                     bore[i] + (s[i] + normal.sample(&mut rng)) * GON

@@ -31,7 +31,7 @@ fn days(n: usize) -> Vec<DayRecord> {
         .map(|k| DayRecord {
             installation: "top30".into(),
             day: start + Days::new(k as u64),
-            flight_id: Some(format!("f{k}")),
+            flight_id: Some(format!("f{k}").into()),
             source: "dgcal".into(),
             boresight_rad: std::array::from_fn(|i| {
                 (BORESIGHT_GON[i] + NOISE_GON[(k + i) % 5]) * GON

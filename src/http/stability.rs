@@ -231,10 +231,10 @@ fn import_records(installation: &str, body: ImportBody) -> Result<Vec<DayRecord>
         check_triple(d.check_rms_m.as_ref(), at("check_rms_m"), true)?;
         check_triple(d.dg_forecast_rms_m.as_ref(), at("dg_forecast_rms_m"), true)?;
         records.push(DayRecord {
-            installation: installation.to_string(),
+            installation: installation.into(),
             day,
-            flight_id: d.flight_id,
-            source: source.to_string(),
+            flight_id: d.flight_id.map(Into::into),
+            source: source.into(),
             angle_unit: body.angle_unit,
             boresight_rad: d.boresight.map(|v| v * k),
             boresight_sigma_rad: d.boresight_sigma.map(|v| v.map(|x| x * k)),

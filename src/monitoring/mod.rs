@@ -51,22 +51,24 @@ pub async fn load(
     installation: &str,
     service_defaults: &FlightDefaults,
 ) -> Result<Option<Inputs>, StoreError> {
-    let Some(stored) = store.get_installation(installation).await? else {
+    // Five independent reads, issued together: each is a round trip to a pool connection, and
+    // one after the other they cost as much as the day records themselves.
+    let (stored, mut records, imports, reviews, events) = tokio::try_join!(
+        store.get_installation(installation),
+        store.day_records(installation),
+        store.calibration_imports(installation),
+        store.reviews(installation),
+        store.events(installation),
+    )?;
+    let Some(stored) = stored else {
         return Ok(None);
     };
-    let mut records = store.day_records(installation).await?;
-    let imports = store.calibration_imports(installation).await?;
     records.extend(imports);
     Ok(Some(Inputs {
         installation: installation.to_string(),
         records,
-        reviews: store.reviews(installation).await?,
-        events: store
-            .events(installation)
-            .await?
-            .into_iter()
-            .map(|e| e.event)
-            .collect(),
+        reviews,
+        events: events.into_iter().map(|e| e.event).collect(),
         unit: stored.settings.display_unit(),
         acceptance: stored.settings.acceptance_thresholds(),
         defaults: stored.settings.flight_defaults(service_defaults),

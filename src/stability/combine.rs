@@ -15,6 +15,7 @@
 //!   the flight that flew them.
 
 use chrono::NaiveDate;
+use compact_str::{CompactString, format_compact};
 use nalgebra::{Matrix3, Vector3};
 
 use super::day::{
@@ -25,7 +26,7 @@ use super::day::{
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlightStrips {
     /// The flight's name where the day has several flights, for the messages.
-    pub flight: Option<String>,
+    pub flight: Option<CompactString>,
     /// Whether that flight's adjustment estimated heading offsets w0ₛ (which then speak for κ).
     pub heading_offsets_estimated: bool,
     pub strips: Vec<StripAttitudeDifference>,
@@ -35,8 +36,8 @@ pub struct FlightStrips {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CombinedDay {
     pub day: NaiveDate,
-    pub flights: Vec<String>,
-    pub sources: Vec<String>,
+    pub flights: Vec<CompactString>,
+    pub sources: Vec<CompactString>,
     pub boresight: [f64; 3],
     pub sigma: Option<[f64; 3]>,
     pub covariance: Option<Matrix3<f64>>,
@@ -58,7 +59,7 @@ pub struct CombinedDay {
     pub strip_attitude: Vec<FlightStrips>,
     /// The EO differences' reference adjustment (`DayRecord::eo_reference`) of the flights
     /// with EO statistics; `mixed` where they differ.
-    pub eo_reference: Option<String>,
+    pub eo_reference: Option<CompactString>,
 }
 
 /// The identity of a record: day, source and flight id.
@@ -74,9 +75,12 @@ fn record_key(r: &DayRecord) -> (NaiveDate, &str, &str) {
 /// re-import supersedes the earlier one) and combines the flights of each day, sorted by day.
 pub fn combine_days(records: &[&DayRecord]) -> Vec<CombinedDay> {
     // A stable sort keeps duplicates in input order: the last of each run of equal keys wins.
-    // (The store returns records by day, so this is one pass over sorted runs.)
+    // Flights arrive in day order as a rule, so one linear check first spares the sort's
+    // key comparisons (tens of thousands of string compares for ten years).
     let mut sorted: Vec<&DayRecord> = records.to_vec();
-    sorted.sort_by(|a, b| record_key(a).cmp(&record_key(b)));
+    if !sorted.is_sorted_by(|a, b| record_key(a) <= record_key(b)) {
+        sorted.sort_by(|a, b| record_key(a).cmp(&record_key(b)));
+    }
     let mut unique: Vec<&DayRecord> = Vec::with_capacity(sorted.len());
     for r in sorted {
         match unique.last_mut() {
@@ -91,27 +95,27 @@ pub fn combine_days(records: &[&DayRecord]) -> Vec<CombinedDay> {
 }
 
 /// The common reference of the flights that have EO statistics (`mixed` where they differ).
-fn eo_reference(flights: &[&DayRecord]) -> Option<String> {
+fn eo_reference(flights: &[&DayRecord]) -> Option<CompactString> {
     let mut refs = flights
         .iter()
         .filter(|r| r.eo_std_position_m.is_some() || r.eo_std_attitude_rad.is_some())
         .map(|r| r.eo_reference.as_deref());
     let first = refs.next()?;
     if refs.all(|r| r == first) {
-        first.map(str::to_string)
+        first.map(CompactString::from)
     } else {
         Some("mixed".into())
     }
 }
 
-fn flight_name(r: &DayRecord) -> String {
+fn flight_name(r: &DayRecord) -> CompactString {
     r.flight_id.clone().unwrap_or_else(|| r.source.clone())
 }
 
 fn combine(day: NaiveDate, flights: &[&DayRecord]) -> CombinedDay {
     let (boresight, sigma, covariance) = combine_boresight(flights);
     let several = flights.len() > 1;
-    let mut sources: Vec<String> = flights.iter().map(|r| r.source.clone()).collect();
+    let mut sources: Vec<CompactString> = flights.iter().map(|r| r.source.clone()).collect();
     sources.dedup();
     CombinedDay {
         day,
@@ -124,14 +128,18 @@ fn combine(day: NaiveDate, flights: &[&DayRecord]) -> CombinedDay {
         eo_std_position_m: pooled(flights.iter().map(|r| r.eo_std_position_m)),
         eo_std_attitude: pooled(flights.iter().map(|r| r.eo_std_attitude_rad)),
         eo_dof: flights.iter().map(|r| r.eo_dof).sum(),
-        eo_apriori_position_m: flights.iter().find_map(|r| r.eo_apriori_position_m),
-        eo_apriori_attitude: flights.iter().find_map(|r| r.eo_apriori_attitude_rad),
+        eo_apriori_position_m: flights
+            .iter()
+            .find_map(|r| r.eo_apriori_position_m.as_deref().copied()),
+        eo_apriori_attitude: flights
+            .iter()
+            .find_map(|r| r.eo_apriori_attitude_rad.as_deref().copied()),
         strip_offsets: flights
             .iter()
             .flat_map(|r| {
                 r.strip_heading_offsets.iter().map(move |s| StripOffset {
                     strip: if several {
-                        format!("{}/{}", flight_name(r), s.strip)
+                        format_compact!("{}/{}", flight_name(r), s.strip)
                     } else {
                         s.strip.clone()
                     },
@@ -169,6 +177,7 @@ fn combine_boresight(flights: &[&DayRecord]) -> CombinedBoresight {
     let k = flights.len() as f64;
     let covariance = |r: &DayRecord| {
         r.boresight_covariance_rad2
+            .as_deref()
             .map(|c| Matrix3::from_fn(|i, j| c[i][j]))
             .or_else(|| {
                 r.boresight_sigma_rad

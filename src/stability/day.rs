@@ -3,6 +3,7 @@
 //! the report converts them to the output unit at the very end.
 
 use chrono::{DateTime, NaiveDate, Utc};
+use compact_str::CompactString;
 use serde::{Deserialize, Serialize};
 
 use crate::adjust::result::AdjustmentResult;
@@ -20,7 +21,7 @@ pub struct TestedValue {
 /// its flight (`conventions.md`, "Strip-dependent attitude offsets").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StripOffset {
-    pub strip: String,
+    pub strip: CompactString,
     pub w0_rad: f64,
     pub sigma_rad: f64,
 }
@@ -30,7 +31,7 @@ pub struct StripOffset {
 /// strips even where the adjustment estimated no strip offsets.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StripAttitudeDifference {
-    pub strip: String,
+    pub strip: CompactString,
     /// Exposures with an attitude difference.
     pub n: u32,
     /// Mean [ω, φ, κ] over the strip's exposures.
@@ -54,27 +55,31 @@ pub struct Sigma0Check {
 /// e.g. (`"brown.dc"`, `"c0"`, 0.97). Names are canonicalised by [`canonical_parameter`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Correlation {
-    pub a: String,
-    pub b: String,
+    pub a: CompactString,
+    pub b: CompactString,
     pub rho: f64,
 }
 
 /// One flight's (or one imported day's) calibration figures.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct DayRecord {
-    pub installation: String,
+    pub installation: CompactString,
+    /// Stored as a day number in the binary record (see [`calendar_day`]).
+    #[serde(with = "calendar_day")]
     pub day: NaiveDate,
     /// `None` for imports that name no flight.
-    pub flight_id: Option<String>,
+    pub flight_id: Option<CompactString>,
     /// `"dgcal"` for the service's own adjustments, else the import's `source`.
-    pub source: String,
+    pub source: CompactString,
     /// The unit the figures arrived in (information only; values here are radians).
     pub angle_unit: AngleUnit,
     /// Boresight misalignment [Δω, Δφ, Δκ] (rad).
     pub boresight_rad: [f64; 3],
     pub boresight_sigma_rad: Option<[f64; 3]>,
-    /// Full 3×3 covariance of the boresight (rad²), where the adjustment gives it.
-    pub boresight_covariance_rad2: Option<[[f64; 3]; 3]>,
+    /// Full 3×3 covariance of the boresight (rad²), where the adjustment gives it. Boxed,
+    /// like the a priori precisions: only imports carry them, and ten years of records are
+    /// moved about by value.
+    pub boresight_covariance_rad2: Option<Box<[[f64; 3]; 3]>>,
     /// STD of GNSS/INS minus control-only positions (table 2), m.
     pub eo_std_position_m: Option<[f64; 3]>,
     /// STD of GNSS/INS minus control-only attitudes (table 3), rad.
@@ -82,8 +87,8 @@ pub struct DayRecord {
     /// Degrees of freedom of those STDs (exposures − 1); enables the a priori χ² test.
     pub eo_dof: Option<u32>,
     /// The a priori GNSS/INS precision the flight assumed (else the options' value).
-    pub eo_apriori_position_m: Option<[f64; 3]>,
-    pub eo_apriori_attitude_rad: Option<[f64; 3]>,
+    pub eo_apriori_position_m: Option<Box<[f64; 3]>>,
+    pub eo_apriori_attitude_rad: Option<Box<[f64; 3]>>,
     /// Per-strip heading offsets w0ₛ where the adjustment estimated them.
     pub strip_heading_offsets: Vec<StripOffset>,
     pub sigma0: Option<Sigma0Check>,
@@ -109,8 +114,49 @@ pub struct DayRecord {
     /// (`control_only_self_calibration`, or `control_only` where the control alone could not
     /// determine the self-calibration): STDs of different references are not compared.
     /// `None` for imports.
-    #[serde(default)]
-    pub eo_reference: Option<String>,
+    #[serde(default, deserialize_with = "reference_name")]
+    pub eo_reference: Option<CompactString>,
+}
+
+/// A day as its calendar date (`2001-02-18`) in JSON and as the day number from 0001-01-01
+/// (a varint of three bytes) in the binary day record: parsing ten years of dates as text
+/// was a fifth of a report's read.
+mod calendar_day {
+    use chrono::{Datelike, NaiveDate};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer, de::Error};
+
+    pub fn serialize<S: Serializer>(day: &NaiveDate, s: S) -> Result<S::Ok, S::Error> {
+        if s.is_human_readable() {
+            day.serialize(s)
+        } else {
+            day.num_days_from_ce().serialize(s)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<NaiveDate, D::Error> {
+        if d.is_human_readable() {
+            NaiveDate::deserialize(d)
+        } else {
+            let n = i32::deserialize(d)?;
+            NaiveDate::from_num_days_from_ce_opt(n)
+                .ok_or_else(|| D::Error::custom(format!("day number {n} out of range")))
+        }
+    }
+}
+
+/// The EO reference names the adjustment writes, kept as static strings (no allocation per
+/// record: `control_only_self_calibration` is too long to be stored inline).
+fn reference_name<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<CompactString>, D::Error> {
+    const KNOWN: [&str; 2] = ["control_only_self_calibration", "control_only"];
+    let name = Option::<CompactString>::deserialize(d)?;
+    Ok(name.map(|n| {
+        KNOWN
+            .iter()
+            .find(|k| **k == n)
+            .map_or(n, |k| CompactString::const_new(k))
+    }))
 }
 
 /// A reviewer's decision on a day. Reviews are a history: all are kept, the latest (by `at`,
@@ -197,7 +243,7 @@ impl DayRecord {
             .iter()
             .filter_map(|g| {
                 g.w0.as_ref().map(|w| StripOffset {
-                    strip: g.group.clone(),
+                    strip: g.group.as_str().into(),
                     w0_rad: w.value * k,
                     sigma_rad: w.sigma * k,
                 })
@@ -210,18 +256,18 @@ impl DayRecord {
             for (j, &rho) in row.iter().enumerate().skip(i + 1) {
                 if rho.abs() > correlation_limit && i < cc.names.len() && j < cc.names.len() {
                     high_correlations.push(Correlation {
-                        a: cc.names[i].clone(),
-                        b: cc.names[j].clone(),
+                        a: cc.names[i].as_str().into(),
+                        b: cc.names[j].as_str().into(),
                         rho,
                     });
                 }
             }
         }
         Some(Self {
-            installation: result.installation.clone(),
+            installation: result.installation.as_str().into(),
             day,
-            flight_id: Some(result.flight_id.clone()),
-            source: "dgcal".to_string(),
+            flight_id: Some(result.flight_id.as_str().into()),
+            source: CompactString::const_new("dgcal"),
             angle_unit: unit,
             boresight_rad: [
                 boresight.omega.value,
@@ -257,7 +303,7 @@ impl DayRecord {
             dg_forecast_rms_m: None,
             dg_forecast_boresight_rad: None,
             strip_attitude_differences,
-            eo_reference: block.and(result.eo_differences.reference.clone()),
+            eo_reference: block.and(result.eo_differences.reference.as_deref().map(Into::into)),
         })
     }
 }
@@ -283,7 +329,7 @@ fn strip_attitude_differences(result: &AdjustmentResult, k: f64) -> Vec<StripAtt
             };
             let finite = mean.iter().chain(&std).all(|v| v.is_finite());
             Some(StripAttitudeDifference {
-                strip: strip.clone(),
+                strip: strip.as_str().into(),
                 n: u32::try_from(n).ok()?,
                 mean_rad: mean.map(|v| v * k),
                 std_rad: std.map(|v| v * k),

@@ -189,7 +189,7 @@ impl<'r> Analysis<'r> {
         let installation = options.installation.clone().unwrap_or_else(|| {
             records
                 .iter()
-                .map(|r| r.installation.clone())
+                .map(|r| r.installation.to_string())
                 .min()
                 .unwrap_or_default()
         });
@@ -426,12 +426,12 @@ fn report_day(
 ) -> ReportDay {
     ReportDay {
         day: day.day,
-        flights: day.flights,
-        sources: day.sources,
+        flights: day.flights.into_iter().map(String::from).collect(),
+        sources: day.sources.into_iter().map(String::from).collect(),
         segment,
         boresight: recommend::boresight_values(day.boresight, day.sigma, unit),
         eo_std_position_m: day.eo_std_position_m,
-        eo_reference: day.eo_reference.clone(),
+        eo_reference: day.eo_reference.as_deref().map(str::to_string),
         eo_std_attitude: day
             .eo_std_attitude
             .map(|v| v.map(|x| tidy(unit.from_rad(x)))),

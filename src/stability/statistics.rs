@@ -105,7 +105,8 @@ pub(crate) enum Distribution {
 }
 
 thread_local! {
-    static QUANTILES: std::cell::RefCell<std::collections::HashMap<[u64; 4], f64>> =
+    // FxHash: ten years of days look up tens of thousands of quantiles per report.
+    static QUANTILES: std::cell::RefCell<rustc_hash::FxHashMap<[u64; 4], f64>> =
         std::cell::RefCell::default();
 }
 

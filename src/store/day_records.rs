@@ -21,8 +21,9 @@ pub struct StoredDayRecord {
 
 /// The layout of `day_records.record`: postcard is not self-describing, so any change to
 /// [`DayRecord`] or the types inside it must bump this (a test pins the field list); rows of
-/// another format are rebuilt from their results at start-up.
-pub const DAY_RECORD_FORMAT: i64 = 2;
+/// another format are rebuilt from their results at start-up. Format 3 stores the day as a
+/// day number instead of its ISO text.
+pub const DAY_RECORD_FORMAT: i64 = 3;
 
 /// The [`DayRecord`] of a result as stored, `None` where the boresight was held.
 pub fn encode_day_record(result: &AdjustmentResult) -> Result<Option<Vec<u8>>, StoreError> {
@@ -279,6 +280,9 @@ mod tests {
         })
     }
 
+    /// The encoded size of [`full_record`] in the current format.
+    const LAYOUT_BYTES: usize = 544;
+
     #[test]
     fn the_stored_layout_is_pinned_to_its_format_number() {
         let json = full_record();
@@ -290,10 +294,18 @@ mod tests {
             json,
             "DayRecord changed: bump DAY_RECORD_FORMAT (now {DAY_RECORD_FORMAT})"
         );
-        assert_eq!(DAY_RECORD_FORMAT, 2);
+        assert_eq!(DAY_RECORD_FORMAT, 3);
         let bytes = encode(&record).unwrap();
         assert_eq!(decode(&bytes).unwrap(), record);
-        assert!(bytes.len() < 600, "{} bytes", bytes.len());
+        // The binary layout itself: the strings' lengths and text first, then the day as its
+        // number from 0001-01-01 (730,534 for 2001-02-18, a three-byte varint).
+        assert_eq!(
+            bytes.len(),
+            LAYOUT_BYTES,
+            "the binary layout changed: bump the format"
+        );
+        let day = &bytes[1 + "rmk-top30".len()..][..3];
+        assert_eq!(postcard::from_bytes::<i32>(day).unwrap(), 730_534);
     }
 
     /// Migration 0007's table (and the PostgreSQL schema's triggers, where
@@ -308,7 +320,7 @@ mod tests {
         let exec = |sql: String| async move { store.execute_raw(&sql).await.unwrap() };
         let base: DayRecord = serde_json::from_value(full_record()).unwrap();
         let record = |tag: &str| DayRecord {
-            flight_id: Some(tag.to_string()),
+            flight_id: Some(tag.into()),
             ..base.clone()
         };
         exec("insert into installations (name) values ('a')".into()).await;
@@ -342,14 +354,14 @@ mod tests {
                 .await
                 .unwrap()
                 .into_iter()
-                .map(|r| (r.result, r.record.flight_id.unwrap()))
+                .map(|r| (r.result, r.record.flight_id.unwrap().into()))
                 .collect();
             let records: Vec<String> = store
                 .day_records("a")
                 .await
                 .unwrap()
                 .into_iter()
-                .map(|r| r.flight_id.unwrap())
+                .map(|r| r.flight_id.unwrap().into())
                 .collect();
             let names: Vec<&String> = rows.iter().map(|(_, n)| n).collect();
             assert_eq!(records.iter().collect::<Vec<_>>(), names);
@@ -419,7 +431,7 @@ mod tests {
     fn concatenated_records_come_back_whole_and_in_flight_order() {
         let base: DayRecord = serde_json::from_value(full_record()).unwrap();
         let named = |tag: &str| DayRecord {
-            flight_id: Some(tag.to_string()),
+            flight_id: Some(tag.into()),
             ..base.clone()
         };
         let bytes: Vec<u8> = ["c", "a", "b"]

@@ -244,7 +244,11 @@ impl Store {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(10));
+            .busy_timeout(Duration::from_secs(10))
+            // 16 MiB of page cache per connection (SQLite's default is 2 MB): a ten-year
+            // installation's day records alone are about 2 MB, and a report read that misses
+            // the cache pays a pread per page. Grown only as pages are used.
+            .pragma("cache_size", "-16384");
         // An in-memory database exists once per connection: keep it to one.
         let max = if in_memory { 1 } else { 8 };
         let pool = SqlitePoolOptions::new()

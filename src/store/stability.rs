@@ -6,7 +6,7 @@ use chrono::{DateTime, NaiveDate, Utc};
 use serde::Serialize;
 use sqlx::Row;
 
-use super::dialect::{StoreRow, WritePool, on_backend};
+use super::dialect::{Column, StoreRow, WritePool, on_backend};
 use super::{Store, StoreError, triple};
 use crate::flight::AngleUnit;
 use crate::stability::DisplayUnit;
@@ -66,7 +66,7 @@ impl Store {
                 sqlx::query(
                     "insert into installations (name) values ($1) on conflict (name) do nothing",
                 )
-                .bind(&r.installation)
+                .bind(r.installation.as_str())
                 .execute(&mut *tx)
                 .await?;
                 let day = r.day.to_string();
@@ -75,10 +75,10 @@ impl Store {
                 "select * from calibration_imports
                  where installation = $1 and day = $2 and source = $3 and flight_id is not distinct from $4",
             )
-            .bind(&r.installation)
+            .bind(r.installation.as_str())
             .bind(&day)
-            .bind(&r.source)
-            .bind(&r.flight_id)
+            .bind(r.source.as_str())
+            .bind(r.flight_id.as_deref())
             .fetch_optional(&mut *tx)
             .await?;
                 if let Some(row) = existing {
@@ -118,10 +118,10 @@ impl Store {
                     dg_forecast_x_m, dg_forecast_y_m, dg_forecast_z_m)
                  values ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, $21, $22, $23)",
             )
-            .bind(&r.installation)
+            .bind(r.installation.as_str())
             .bind(&day)
-            .bind(&r.flight_id)
-            .bind(&r.source)
+            .bind(r.flight_id.as_deref())
+            .bind(r.source.as_str())
             .bind(r.angle_unit.name())
             .bind(b[0])
             .bind(b[1])
@@ -445,10 +445,10 @@ fn import_record(r: &impl StoreRow) -> Result<DayRecord, StoreError> {
     let day: String = r.col("day")?;
     let angle_unit: String = r.col("angle_unit")?;
     Ok(DayRecord {
-        installation: r.col("installation")?,
+        installation: Column::<String>::col(r, "installation")?.into(),
         day: date(&day, "import day")?,
-        flight_id: r.col("flight_id")?,
-        source: r.col("source")?,
+        flight_id: Column::<Option<String>>::col(r, "flight_id")?.map(Into::into),
+        source: Column::<String>::col(r, "source")?.into(),
         angle_unit: unit(&angle_unit),
         boresight_rad: triple(
             r,
