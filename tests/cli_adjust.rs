@@ -89,3 +89,71 @@ fn overrides_from_the_command_line_apply() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("self-calibration"));
 }
+
+/// `--points`: the default (`auto`) lists a calibration block's points; `summary` and `none`
+/// shorten the section and say so; everything else in the result stays the same.
+#[test]
+fn the_points_section_is_as_long_as_asked() {
+    let run = |points: Option<&str>| {
+        let mut cmd = bin();
+        cmd.arg("adjust")
+            .arg(sxb("sxb-w-op0.flight.json"))
+            .arg("--compact");
+        if let Some(p) = points {
+            cmd.args(["--points", p]);
+        }
+        let out = cmd.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let full = run(None);
+    let points = full["object_points"].as_array().unwrap();
+    assert!(!points.is_empty());
+    assert!(full.get("object_points_detail").is_none());
+    assert_eq!(run(Some("all")), full);
+
+    let summary = run(Some("summary"));
+    assert_eq!(summary["object_points"], serde_json::json!([]));
+    assert_eq!(summary["object_points_detail"], "summary");
+    let s = &summary["object_point_summary"];
+    assert_eq!(s["n"], points.len());
+    let tie = points.iter().filter(|p| p["role"] == "tie").count();
+    assert_eq!(s["tie"], tie);
+    let max_z = points
+        .iter()
+        .map(|p| p["sigma_m"][2].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    assert_eq!(s["sigma_max_m"][2].as_f64().unwrap(), max_z);
+    let worst = &s["worst"][0];
+    assert!(points.contains(worst), "{worst}");
+
+    let none = run(Some("none"));
+    assert_eq!(none["object_points_detail"], "none");
+    assert!(none.get("object_point_summary").is_none());
+    // Only the per-point keys differ.
+    let strip = |mut v: serde_json::Value| {
+        for key in [
+            "object_points",
+            "object_points_detail",
+            "object_point_summary",
+        ] {
+            v.as_object_mut().unwrap().remove(key);
+        }
+        v
+    };
+    assert_eq!(strip(none), strip(full.clone()));
+    assert_eq!(strip(summary), strip(full));
+
+    let refused = bin()
+        .arg("adjust")
+        .arg(sxb("sxb-w-op0.flight.json"))
+        .args(["--points", "some"])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--points"));
+}

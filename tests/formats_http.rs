@@ -149,6 +149,32 @@ async fn a_photoscan_project_is_ingested_adjusted_and_kept_for_audit() {
         direct_sigma0()
     );
     assert_eq!(result["exposures"].as_array().unwrap().len(), 5);
+    // The per-point section on request (issue 14): shortened on the way out, the stored
+    // result untouched; an unknown detail is refused naming the parameter.
+    let (status, brief) = server
+        .get(&format!("{base}/result?points=summary"), None)
+        .await;
+    assert_eq!(status, 200, "{brief}");
+    let points = result["object_points"].as_array().unwrap();
+    assert!(!points.is_empty());
+    assert_eq!(brief["object_points"], serde_json::json!([]));
+    assert_eq!(brief["object_points_detail"], "summary");
+    assert_eq!(brief["object_point_summary"]["n"], points.len());
+    assert_eq!(brief["sigma0"], result["sigma0"]);
+    let (status, none) = server
+        .get(&format!("{base}/result?points=none"), None)
+        .await;
+    assert_eq!(
+        (status, &none["object_points_detail"]),
+        (200, &"none".into())
+    );
+    let (status, all) = server.get(&format!("{base}/result?points=all"), None).await;
+    assert_eq!((status, &all), (200, &result));
+    let (status, refused) = server
+        .get(&format!("{base}/result?points=some"), None)
+        .await;
+    assert_eq!(status, 422, "{refused}");
+    assert!(refused.to_string().contains("/query/points"), "{refused}");
 
     // The project is kept byte for byte.
     let (status, sources) = server.get(&format!("{base}/sources"), None).await;

@@ -24,6 +24,7 @@ mod frame_report;
 mod geometry;
 pub mod linear_solver;
 mod point_elimination;
+pub mod points_detail;
 pub mod problem;
 mod reduced_factor;
 mod resection;
@@ -220,6 +221,8 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         reliability: statistical_tests::reliability(&view),
         exposures: summary::exposures(&view),
         object_points: summary::object_points(&view),
+        object_points_detail: None,
+        object_point_summary: None,
         convergence: Convergence {
             reason: solution.reason.clone(),
             measured: solution.measured,

@@ -360,6 +360,13 @@ pub struct AdjustmentResult {
     pub reliability: Reliability,
     pub exposures: Vec<ExposureResult>,
     pub object_points: Vec<ObjectPointResult>,
+    /// Where the per-point section was shortened (`summary` or `none`, see
+    /// `points_detail.rs`); absent where `object_points` lists every point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_points_detail: Option<super::points_detail::PointsDetail>,
+    /// With `object_points_detail: summary`: the points in brief.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_point_summary: Option<super::points_detail::ObjectPointSummary>,
     pub convergence: Convergence,
     /// The geodetic frame of the document, where it had one: every position and attitude
     /// above is in its adjustment frame L.

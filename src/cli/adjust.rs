@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use rayon::prelude::*;
 
+use crate::adjust::points_detail::{self, PointsDetail};
 use crate::adjust::{AdjustmentResult, adjust};
 use crate::flight::{FlightDefaults, SelfCalibrationSpec, parse_document, validate_document};
 
@@ -35,6 +36,10 @@ pub struct AdjustArgs {
     /// Compact JSON instead of pretty-printed.
     #[arg(long)]
     pub compact: bool,
+    /// The per-point section: `all` (every object point), `summary` (counts, σ statistics,
+    /// the least precise points), `none`, or `auto`: all up to 10,000 points, else summary.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "all", "summary", "none"])]
+    pub points: String,
 }
 
 /// Reads, validates with the command-line overrides and adjusts one document.
@@ -63,14 +68,18 @@ pub fn adjust_file(path: &Path, args: &AdjustArgs) -> Result<AdjustmentResult, S
     let flight = validate_document(&doc, &FlightDefaults::default())
         .map_err(|e| format!("{}: refused: {e}", path.display()))?;
     // A panic in the engine fails this flight, not the batch.
-    std::panic::catch_unwind(|| adjust(&flight))
+    let mut result = std::panic::catch_unwind(|| adjust(&flight))
         .map_err(|_| {
             format!(
                 "{}: internal error in the adjustment engine",
                 path.display()
             )
         })?
-        .map_err(|e| format!("{}: {e}", path.display()))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let detail = PointsDetail::parse(&args.points)
+        .unwrap_or_else(|| PointsDetail::auto(result.object_points.len()));
+    points_detail::apply(&mut result, detail);
+    Ok(result)
 }
 
 fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, String> {

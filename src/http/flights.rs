@@ -15,6 +15,7 @@ use super::auth::{Authorized, Ingest, Read, scope_name};
 use super::body::{JsonBody, decode, ensure_json};
 use super::error::ApiError;
 use super::native_ingest;
+use crate::adjust::points_detail::{self, PointsDetail};
 use crate::flight::{
     AdjustmentDocument, DAY_RULE, FlightDefaults, merge_adjustment, parse_day, parse_document,
     validate_document,
@@ -340,6 +341,9 @@ pub struct ResultQuery {
     pub pixel_size_um: Option<f64>,
     /// A built-in EO table profile for `eo-table`.
     pub profile: Option<String>,
+    /// The per-point section of the JSON result: `all` (as stored, the default), `summary`
+    /// (counts, σ statistics, the least precise points) or `none`.
+    pub points: Option<String>,
 }
 
 /// The export an `Accept` header asks for by its media type (`formats::export::EXPORTS`).
@@ -385,6 +389,26 @@ pub async fn get_result(
         None => accepted_export(&headers).map(str::to_string),
     };
     let Some(format) = export else {
+        let detail = match query.points.as_deref() {
+            None => PointsDetail::All,
+            Some(name) => PointsDetail::parse(name).ok_or_else(|| {
+                ApiError::invalid(
+                    "/query/points",
+                    format!(
+                        "unknown points detail {name:?}; one of {}",
+                        PointsDetail::NAMES.join(", ")
+                    ),
+                )
+            })?,
+        };
+        let json = if detail == PointsDetail::All {
+            json
+        } else {
+            spawn_blocking_in_span(move || points_detail::apply_to_json(&json, detail))
+                .await
+                .map_err(|e| ApiError::Internal(format!("result task: {e}")))?
+                .map_err(|e| ApiError::Internal(format!("stored result: {e}")))?
+        };
         return Ok((
             [
                 (header::CONTENT_TYPE, "application/json"),

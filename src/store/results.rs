@@ -365,6 +365,8 @@ pub(crate) mod tests {
             reliability: Reliability::default(),
             exposures: vec![],
             object_points: vec![],
+            object_points_detail: None,
+            object_point_summary: None,
             convergence: Convergence {
                 reason: "step".into(),
                 measured: 1e-9,
