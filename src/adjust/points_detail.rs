@@ -125,15 +125,14 @@ pub fn apply_to_json(json: &str, detail: PointsDetail) -> Result<String, serde_j
         Some(v) => serde_json::from_value(v)?,
         None => Vec::new(),
     };
-    // A stored result already shortened keeps the summary it has.
-    let summary = match value.remove("object_point_summary") {
-        Some(s) if points.is_empty() => Some(s),
-        _ => Some(serde_json::to_value(ObjectPointSummary::of(&points))?),
-    };
+    let kept = value.remove("object_point_summary");
     value.insert("object_points".into(), serde_json::Value::Array(Vec::new()));
-    if detail == PointsDetail::Summary
-        && let Some(summary) = summary
-    {
+    if detail == PointsDetail::Summary {
+        // A stored result already shortened keeps the summary it has.
+        let summary = match kept {
+            Some(summary) if points.is_empty() => summary,
+            _ => serde_json::to_value(ObjectPointSummary::of(&points))?,
+        };
         value.insert("object_point_summary".into(), summary);
     }
     value.insert("object_points_detail".into(), serde_json::to_value(detail)?);

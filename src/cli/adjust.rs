@@ -76,8 +76,11 @@ pub fn adjust_file(path: &Path, args: &AdjustArgs) -> Result<AdjustmentResult, S
             )
         })?
         .map_err(|e| format!("{}: {e}", path.display()))?;
-    let detail = PointsDetail::parse(&args.points)
-        .unwrap_or_else(|| PointsDetail::auto(result.object_points.len()));
+    let detail = match args.points.as_str() {
+        "auto" => PointsDetail::auto(result.object_points.len()),
+        // The parser admits only `auto` and the detail names.
+        name => PointsDetail::parse(name).unwrap_or(PointsDetail::All),
+    };
     points_detail::apply(&mut result, detail);
     Ok(result)
 }

@@ -120,7 +120,7 @@ pub struct DayRecord {
 
 /// A day as its calendar date (`2001-02-18`) in JSON and as the day number from 0001-01-01
 /// (a varint of three bytes) in the binary day record: parsing ten years of dates as text
-/// was a fifth of a report's read.
+/// was a fifth of the records' decoding.
 mod calendar_day {
     use chrono::{Datelike, NaiveDate};
     use serde::{Deserialize, Deserializer, Serialize, Serializer, de::Error};
