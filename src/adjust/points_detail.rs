@@ -84,10 +84,20 @@ impl ObjectPointSummary {
         });
         let sigma_max_m = some
             .then(|| [0, 1, 2].map(|a| points.iter().map(|p| p.sigma_m[a]).fold(0.0, f64::max)));
-        let norm = |p: &ObjectPointResult| p.sigma_m.iter().map(|s| s * s).sum::<f64>();
-        let mut order: Vec<&ObjectPointResult> = points.iter().collect();
-        // Worst first; ties (and NaN) in input order, so the summary is reproducible.
-        order.sort_by(|a, b| norm(b).total_cmp(&norm(a)));
+        // Worst first by |σ|²; ties in input order, so the summary is reproducible. Only the
+        // worst few are sorted: a mission block has a hundred thousand points.
+        let mut order: Vec<(usize, f64)> = points
+            .iter()
+            .map(|p| p.sigma_m.iter().map(|s| s * s).sum::<f64>())
+            .enumerate()
+            .collect();
+        let worst_first =
+            |a: &(usize, f64), b: &(usize, f64)| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0));
+        if order.len() > WORST_POINTS {
+            order.select_nth_unstable_by(WORST_POINTS, worst_first);
+            order.truncate(WORST_POINTS);
+        }
+        order.sort_by(worst_first);
         Self {
             n,
             control: count("control"),
@@ -98,7 +108,7 @@ impl ObjectPointSummary {
             rays_min: points.iter().map(|p| p.rays).min(),
             rays_mean: some.then(|| points.iter().map(|p| p.rays).sum::<usize>() as f64 / n as f64),
             rays_max: points.iter().map(|p| p.rays).max(),
-            worst: order.into_iter().take(WORST_POINTS).cloned().collect(),
+            worst: order.into_iter().map(|(i, _)| points[i].clone()).collect(),
         }
     }
 }
@@ -121,13 +131,13 @@ pub fn apply_to_json(json: &str, detail: PointsDetail) -> Result<String, serde_j
         return Ok(json.to_string());
     }
     let mut value: serde_json::Map<String, serde_json::Value> = serde_json::from_str(json)?;
-    let points: Vec<ObjectPointResult> = match value.remove("object_points") {
-        Some(v) => serde_json::from_value(v)?,
-        None => Vec::new(),
-    };
+    let listed = value.insert("object_points".into(), serde_json::Value::Array(Vec::new()));
     let kept = value.remove("object_point_summary");
-    value.insert("object_points".into(), serde_json::Value::Array(Vec::new()));
     if detail == PointsDetail::Summary {
+        let points: Vec<ObjectPointResult> = match listed {
+            Some(v) => serde_json::from_value(v)?,
+            None => Vec::new(),
+        };
         // A stored result already shortened keeps the summary it has.
         let summary = match kept {
             Some(summary) if points.is_empty() => summary,
