@@ -157,3 +157,49 @@ fn the_points_section_is_as_long_as_asked() {
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("--points"));
 }
+
+/// `--timings`: every phase of the run is timed on stderr (the engine's spans included), and
+/// the result on stdout is the one without it.
+#[test]
+fn timings_name_every_phase_and_change_nothing_else() {
+    let run = |timings: bool| {
+        let mut cmd = bin();
+        cmd.arg("adjust")
+            .arg(sxb("sxb-w-op0.flight.json"))
+            .arg("--compact")
+            .env_remove("RUST_LOG");
+        if timings {
+            cmd.arg("--timings");
+        }
+        let out = cmd.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (out.stdout, String::from_utf8(out.stderr).unwrap())
+    };
+    let (plain, quiet) = run(false);
+    assert!(quiet.is_empty(), "{quiet}");
+    let (timed, log) = run(true);
+    assert_eq!(timed, plain);
+    for phase in [
+        "read",
+        "parse",
+        "validate",
+        "initial_values",
+        "assemble",
+        "factor",
+        "solve",
+        "eo_differences",
+        "statistics",
+        "summary",
+        "serialise",
+    ] {
+        let line = log
+            .lines()
+            .find(|l| l.contains(&format!("{phase}:")) && l.contains("close"))
+            .unwrap_or_else(|| panic!("no closing line for {phase} in\n{log}"));
+        assert!(line.contains("time.busy="), "{line}");
+    }
+}

@@ -66,10 +66,10 @@ fn tie_point_cut_to_two_rays(doc: &mut FlightDocument, rays: usize) -> String {
     let tie = doc
         .observations
         .iter()
-        .map(|o| o.point.clone())
+        .map(|o| o.point.to_string())
         .find(|p| {
             !controls.contains(&p.as_str())
-                && doc.observations.iter().filter(|o| &o.point == p).count() >= rays
+                && doc.observations.iter().filter(|o| o.point == p).count() >= rays
         })
         .unwrap_or_else(|| panic!("no tie point with {rays} rays"));
     let mut kept = 0;
@@ -153,13 +153,13 @@ fn a_flight_nothing_of_which_can_be_oriented_is_refused_before_ingest() {
     let ids: Vec<String> = doc.exposures.iter().map(|e| e.id.clone()).collect();
     let mut per: std::collections::HashMap<String, usize> = Default::default();
     doc.observations.retain(|o| {
-        let n = per.entry(o.exposure.clone()).or_default();
+        let n = per.entry(o.exposure.to_string()).or_default();
         *n += 1;
         *n <= 2
     });
     // At most two rays per exposure are left: no exposure can be resected.
     for i in &ids {
-        let kept = doc.observations.iter().filter(|o| &o.exposure == i).count();
+        let kept = doc.observations.iter().filter(|o| o.exposure == i).count();
         assert!(kept <= 2, "{i}: {kept} observations left");
     }
     doc.adjustment.as_mut().unwrap().boresight = Some(dgcal::flight::BoresightMode::None);
@@ -310,7 +310,7 @@ fn the_direct_georeferencing_check_leaves_out_what_snooping_removed() {
     let mut without = doc.clone();
     without
         .observations
-        .retain(|o| !removed.contains(&(o.exposure.clone(), o.point.clone())));
+        .retain(|o| !removed.contains(&(o.exposure.to_string(), o.point.to_string())));
     let (a, b, all) = (dg(&s), dg(&run(&without)), dg(&run(&doc)));
     assert_eq!(a.rays, b.rays);
     assert_eq!(a.rays + 1, all.rays);
@@ -374,10 +374,10 @@ fn leaving_out_every_exposure_with_an_ins_attitude_refuses_the_boresight_by_name
     assert!(!second.is_empty());
     let mut per: std::collections::HashMap<String, usize> = Default::default();
     doc.observations.retain(|o| {
-        if !second.contains(&o.exposure) {
+        if !second.iter().any(|s| *s == o.exposure) {
             return true;
         }
-        let n = per.entry(o.exposure.clone()).or_default();
+        let n = per.entry(o.exposure.to_string()).or_default();
         *n += 1;
         *n <= 2
     });

@@ -246,8 +246,8 @@ fn a_snooping_removal_that_would_break_the_geometry_is_skipped() {
             return true;
         }
         // Three control points: their rays are well separated, a blunder shows in its own w.
-        n += usize::from(control.contains(&o.point));
-        control.contains(&o.point) && n <= 3
+        n += usize::from(control.iter().any(|c| *c == o.point));
+        control.iter().any(|c| *c == o.point) && n <= 3
     });
     assert_eq!(n.min(3), 3, "exposure {id} sees three control points");
     let o = doc

@@ -97,7 +97,7 @@ fn huber_finds_the_blunders_and_keeps_the_boresight() {
     let mut clean = sim.document.clone();
     clean
         .observations
-        .retain(|o| !planted.contains(&(o.exposure.clone(), o.point.clone())));
+        .retain(|o| !planted.contains(&(o.exposure.to_string(), o.point.to_string())));
     let oracle = run(&clean, RobustMethod::None);
     let (d_plain, d_robust) = (
         boresight_difference(&plain, &oracle),

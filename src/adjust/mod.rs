@@ -62,20 +62,24 @@ const MAX_POINT_PASSES: usize = 3;
 /// components, data snooping and elimination of insignificant parameters, statistics, the
 /// control-only comparison and the check points.
 pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
-    let screened = screen::screen(flight)?;
+    let screened = tracing::debug_span!("screen").in_scope(|| screen::screen(flight))?;
     let mut warnings = screened.warnings;
     let flight: &Flight = &screened.flight;
     let opts = &flight.options;
-    let mut problem = Problem::new(flight, Mode::Integrated);
+    let mut problem =
+        tracing::debug_span!("problem").in_scope(|| Problem::new(flight, Mode::Integrated));
     determinability::check(&problem)?;
-    let initial = resection::initial_state(&problem)?;
-    let mut solution = solver::solve(&problem, initial)?;
+    let initial =
+        tracing::debug_span!("initial_values").in_scope(|| resection::initial_state(&problem))?;
+    let mut solution =
+        tracing::debug_span!("solve").in_scope(|| solver::solve(&problem, initial))?;
     let mut adjustments = 1;
     for _ in 0..MAX_POINT_PASSES {
         if !geometry::drop_unsound_points(&mut problem, &solution, &mut warnings)? {
             break;
         }
-        solution = solver::solve(&problem, solution.state.clone())?;
+        solution = tracing::debug_span!("solve_again")
+            .in_scope(|| solver::solve(&problem, solution.state.clone()))?;
         adjustments += 1;
     }
 
@@ -105,7 +109,9 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
     // Cofactors and observation statistics of the current solution, kept while it holds.
     let mut cached = None;
     if opts.snooping {
-        let snooped = snooping::run(&mut problem, &mut solution, &mut adjustments, &mut warnings)?;
+        let snooped = tracing::debug_span!("snooping").in_scope(|| {
+            snooping::run(&mut problem, &mut solution, &mut adjustments, &mut warnings)
+        })?;
         flagged = snooped.flagged;
         cached = Some(snooped.statistics);
     }
@@ -116,21 +122,17 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         Vec::new()
     };
 
-    // The statistics and the control-only adjustment behind the EO differences are
-    // independent: on both cores at once for a large block.
+    // The control-only adjustment behind the EO differences, then the statistics: one after
+    // the other, each on all cores, so that the first one's memory is free again (and reused)
+    // before the second's and the peak is the larger of the two, not their sum.
     let boresight_rad = solution.state.boresight(&problem);
-    let statistics = || match cached {
-        Some(c) => Ok(c),
-        None => cofactors_and_statistics(&problem, &solution.state, &solution),
+    let eo_differences = tracing::debug_span!("eo_differences")
+        .in_scope(|| eo_differences::eo_differences(flight, &solution, &problem, boresight_rad));
+    let (q, stats) = match cached {
+        Some(c) => c,
+        None => tracing::debug_span!("statistics")
+            .in_scope(|| cofactors_and_statistics(&problem, &solution.state, &solution))?,
     };
-    let eo_differences =
-        || eo_differences::eo_differences(flight, &solution, &problem, boresight_rad);
-    let (statistics, eo_differences) = if problem.parallel() {
-        rayon::join(statistics, eo_differences)
-    } else {
-        (statistics(), eo_differences())
-    };
-    let (q, stats) = statistics?;
     let redundancy = statistics::redundancy(&problem, &solution);
     if redundancy <= 0 {
         return Err(AdjustError::undetermined(
@@ -165,6 +167,8 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
             ),
         ));
     }
+    // The result's sections, to the end of the function.
+    let _summary = tracing::debug_span!("summary").entered();
     let view = Adjusted {
         problem: &problem,
         state: &solution.state,

@@ -77,6 +77,11 @@ pub fn initial_state(problem: &Problem) -> Result<State, AdjustError> {
             .collect()
     };
     for _round in 0..n_exp + 1 {
+        // Every exposure oriented (by GNSS/INS, as a rule): the points are intersected once,
+        // from all their rays, in parallel below.
+        if poses.iter().all(Option::is_some) {
+            break;
+        }
         // Intersect every unknown point seen by two oriented exposures.
         for (j, list) in problem.point_observations.iter().enumerate() {
             if known[j].is_some() {

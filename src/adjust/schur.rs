@@ -191,7 +191,8 @@ pub fn assemble(
     lambda: f64,
 ) -> Assembled {
     let chunks = if problem.parallel() { POINT_CHUNKS } else { 1 };
-    assemble_in_chunks(problem, state, pattern, lambda, chunks)
+    tracing::debug_span!("assemble")
+        .in_scope(|| assemble_in_chunks(problem, state, pattern, lambda, chunks))
 }
 
 /// [`assemble`] with the points eliminated in `chunks` chunks (at least one).

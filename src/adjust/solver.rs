@@ -60,7 +60,9 @@ fn factor(
     fac: &mut ReducedFactor,
     sys: &ReducedSystem,
 ) -> Result<(), AdjustError> {
-    fac.factor(sys).map_err(|e| factor_error(problem, e))
+    tracing::debug_span!("factor")
+        .in_scope(|| fac.factor(sys))
+        .map_err(|e| factor_error(problem, e))
 }
 
 fn factor_error(problem: &Problem, e: FactorError) -> AdjustError {
@@ -169,22 +171,29 @@ pub fn solve_linearised(
     let mut converged = false;
     while iterations < max_iterations {
         iterations += 1;
-        let dc = fac.solve(&sys.rhs).map_err(|e| factor_error(problem, e))?;
-        let dp = back_substitute(&points, &dc, problem.flight.exposures.len());
+        let dc = tracing::debug_span!("reduced_solve")
+            .in_scope(|| fac.solve(&sys.rhs))
+            .map_err(|e| factor_error(problem, e))?;
+        let dp = tracing::debug_span!("back_substitute")
+            .in_scope(|| back_substitute(&points, &dc, problem.flight.exposures.len()));
         let step = scaled_step(&sys, &points, &dc, &dp);
         let candidate = apply(problem, &state, &dc, &dp);
         // A step that cannot converge by size needs the normal equations at the candidate if it
         // is accepted: linearise there right away (with the damping an acceptance leads to)
-        // and take vᵀPv from that assembly instead of evaluating the residuals twice.
-        let mut linearised_candidate = None;
-        let new_cost = if step >= STEP_TOLERANCE {
+        // and take vᵀPv from that assembly instead of evaluating the residuals twice. The
+        // system at `state` is not needed after such a step (a rejected one re-linearises at
+        // `state` with more damping, below): it is freed first, so that one assembly is alive
+        // at a time (`fresh`: `sys` and `points` are the candidate's).
+        let fresh = step >= STEP_TOLERANCE;
+        let new_cost = if fresh {
             let lambda_accepted = if lambda > 0.0 {
                 (lambda / 10.0).max(1e-9)
             } else {
                 0.0
             };
+            drop(std::mem::take(&mut points));
             let (s, p, c) = assemble(problem, &candidate, &pattern, lambda_accepted);
-            linearised_candidate = Some((s, p));
+            (sys, points) = (s, p);
             c
         } else {
             cost(problem, &candidate)
@@ -228,25 +237,33 @@ pub fn solve_linearised(
             }
         }
         if converged && history.last().is_some_and(|h| h.damping == 0.0) {
-            // The last step was undamped and negligible: its normal equations (linearised a
-            // negligible step earlier) serve the statistics; vᵀPv is the one at `state`.
+            // The last step was undamped and negligible (or vᵀPv stopped changing): its normal
+            // equations serve the statistics — linearised a negligible step earlier, or at
+            // `state` itself where the step was assembled; vᵀPv is the one at `state`.
+            if fresh {
+                previous = None;
+                linearised_cost = new_cost;
+            }
             break;
         }
-        let (s, p, c) = match linearised_candidate {
-            Some((s, p)) if accepted && !converged => (s, p, new_cost),
-            _ => assemble(
+        if fresh && accepted && !converged {
+            // `sys` is the candidate's, now `state`, damped as the next step needs.
+            linearised_cost = new_cost;
+        } else {
+            drop(std::mem::take(&mut points));
+            let (s, p, c) = assemble(
                 problem,
                 &state,
                 &pattern,
                 if converged { 0.0 } else { lambda },
-            ),
-        };
-        (sys, points) = (s, p);
-        previous = None;
-        linearised_cost = c;
-        if !converged {
-            current = c;
+            );
+            (sys, points) = (s, p);
+            linearised_cost = c;
+            if !converged {
+                current = c;
+            }
         }
+        previous = None;
         factor(problem, &mut fac, &sys)?;
         if converged {
             break;
@@ -258,6 +275,7 @@ pub fn solve_linearised(
         reason = format!("iteration limit: not converged within {max_iterations} iterations");
         measured = history.last().map_or(0.0, |h| h.max_scaled_step);
         threshold = STEP_TOLERANCE;
+        drop(std::mem::take(&mut points));
         let (s, p, c) = assemble(problem, &state, &pattern, 0.0);
         (sys, points) = (s, p);
         factor(problem, &mut fac, &sys)?;

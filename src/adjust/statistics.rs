@@ -131,12 +131,10 @@ pub fn cofactors_and_statistics(
     state: &State,
     solution: &Solution,
 ) -> Result<(Cofactors, Vec<ObservationStatistic>), super::AdjustError> {
-    Ok(point_statistics(
-        problem,
-        state,
-        solution,
-        camera_cofactors(solution)?,
-    ))
+    let camera =
+        tracing::debug_span!("camera_cofactors").in_scope(|| camera_cofactors(solution))?;
+    Ok(tracing::debug_span!("point_statistics")
+        .in_scope(|| point_statistics(problem, state, solution, camera)))
 }
 
 /// Given Q_cc: the points' cofactors Q_pp = V⁻¹ + V⁻¹ Wᵀ Q_cc W V⁻¹, and the redundancy

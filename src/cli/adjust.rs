@@ -40,13 +40,21 @@ pub struct AdjustArgs {
     /// the least precise points), `none`, or `auto`: all up to 10,000 points, else summary.
     #[arg(long, default_value = "auto", value_parser = ["auto", "all", "summary", "none"])]
     pub points: String,
+    /// Print the time of each phase (read, parse, validate, the engine's steps, serialise) to
+    /// stderr as it ends.
+    #[arg(long)]
+    pub timings: bool,
 }
 
 /// Reads, validates with the command-line overrides and adjusts one document.
 pub fn adjust_file(path: &Path, args: &AdjustArgs) -> Result<AdjustmentResult, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut doc =
-        parse_document(&bytes).map_err(|e| format!("{}: refused: {e}", path.display()))?;
+    let bytes = tracing::debug_span!("read")
+        .in_scope(|| std::fs::read(path))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut doc = tracing::debug_span!("parse")
+        .in_scope(|| parse_document(&bytes))
+        .map_err(|e| format!("{}: refused: {e}", path.display()))?;
+    drop(bytes);
     let adj = doc.adjustment.get_or_insert_with(Default::default);
     if args.snoop {
         adj.snooping = Some(true);
@@ -65,17 +73,20 @@ pub fn adjust_file(path: &Path, args: &AdjustArgs) -> Result<AdjustmentResult, S
                 .collect(),
         );
     }
-    let flight = validate_document(&doc, &FlightDefaults::default())
+    let flight = tracing::debug_span!("validate")
+        .in_scope(|| validate_document(&doc, &FlightDefaults::default()))
         .map_err(|e| format!("{}: refused: {e}", path.display()))?;
+    drop(doc);
     // A panic in the engine fails this flight, not the batch.
-    let mut result = std::panic::catch_unwind(|| adjust(&flight))
-        .map_err(|_| {
-            format!(
-                "{}: internal error in the adjustment engine",
-                path.display()
-            )
-        })?
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut result =
+        std::panic::catch_unwind(|| tracing::debug_span!("adjust").in_scope(|| adjust(&flight)))
+            .map_err(|_| {
+                format!(
+                    "{}: internal error in the adjustment engine",
+                    path.display()
+                )
+            })?
+            .map_err(|e| format!("{}: {e}", path.display()))?;
     let detail = match args.points.as_str() {
         "auto" => PointsDetail::auto(result.object_points.len()),
         // The parser admits only `auto` and the detail names.
@@ -109,6 +120,7 @@ fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
 }
 
 fn to_json(result: &AdjustmentResult, compact: bool) -> String {
+    let _span = tracing::debug_span!("serialise").entered();
     let s = if compact {
         serde_json::to_string(result)
     } else {
@@ -118,6 +130,17 @@ fn to_json(result: &AdjustmentResult, compact: bool) -> String {
 }
 
 pub fn run(args: AdjustArgs) -> ExitCode {
+    if args.timings {
+        // Each span's busy time as it closes; `RUST_LOG` may widen the filter.
+        let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("dgcal=debug"));
+        let _already = tracing_subscriber::fmt()
+            .with_env_filter(filter)
+            .with_span_events(tracing_subscriber::fmt::format::FmtSpan::CLOSE)
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+            .with_writer(std::io::stderr)
+            .try_init();
+    }
     let files = match collect_inputs(&args.inputs) {
         Ok(f) => f,
         Err(e) => {

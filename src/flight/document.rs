@@ -1,6 +1,7 @@
 //! Serde types of the wire format, field for field as `flight-v1.md` lists them.
 //! Unknown fields are rejected everywhere: a misspelt option must not be silently ignored.
 
+use compact_str::CompactString;
 use serde::{Deserialize, Serialize};
 
 pub use crate::geodesy::{AttitudeConvention, HeightKind};
@@ -95,8 +96,12 @@ pub struct GroundPointDocument {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ObservationDocument {
-    pub exposure: String,
-    pub point: String,
+    /// Ids inline up to 24 bytes: a mission block's hundreds of thousands of rows parse
+    /// without an allocation each.
+    #[schema(value_type = String)]
+    pub exposure: CompactString,
+    #[schema(value_type = String)]
+    pub point: CompactString,
     pub xy_mm: [f64; 2],
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sigma_mm: Option<f64>,

@@ -21,7 +21,8 @@ pub fn objects_only(bytes: &[u8]) -> Result<(), FlightError> {
     let found = RefCell::new(None);
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let _ = Expect {
-        pointer: String::new(),
+        parent: "",
+        index: None,
         what: Shape::Document,
         found: &found,
     }
@@ -40,7 +41,10 @@ enum Shape {
 }
 
 struct Expect<'a> {
-    pointer: String,
+    /// The pointer of the value, or of its list where `index` is set (an element's pointer is
+    /// only written out for a refusal: a mission block has 400k of them).
+    parent: &'a str,
+    index: Option<usize>,
     what: Shape,
     found: &'a RefCell<Option<(String, String)>>,
 }
@@ -51,10 +55,11 @@ impl Expect<'_> {
             Shape::Document | Shape::Object => "a JSON object",
             Shape::ListOfObjects => "an array of JSON objects",
         };
-        *self.found.borrow_mut() = Some((
-            self.pointer.clone(),
-            format!("must be {expected}, not {got}"),
-        ));
+        let pointer = match self.index {
+            Some(i) => format!("{}/{i}", self.parent),
+            None => self.parent.to_string(),
+        };
+        *self.found.borrow_mut() = Some((pointer, format!("must be {expected}, not {got}")));
         E::custom("shape")
     }
 }
@@ -91,8 +96,10 @@ impl<'de> Visitor<'de> for Expect<'_> {
                         map.next_value::<IgnoredAny>()?;
                         continue;
                     };
+                    let pointer = format!("/{key}");
                     map.next_value_seed(Expect {
-                        pointer: format!("/{key}"),
+                        parent: &pointer,
+                        index: None,
                         what,
                         found: self.found,
                     })?;
@@ -109,7 +116,8 @@ impl<'de> Visitor<'de> for Expect<'_> {
                 let mut index = 0usize;
                 while seq
                     .next_element_seed(Expect {
-                        pointer: format!("{}/{index}", self.pointer),
+                        parent: self.parent,
+                        index: Some(index),
                         what: Shape::Object,
                         found: self.found,
                     })?

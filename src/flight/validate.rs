@@ -1,6 +1,6 @@
 //! From bytes to a validated [`Flight`]: every refusal names its JSON pointer.
 
-use std::collections::{HashMap, HashSet};
+use foldhash::{HashMap, HashMapExt, HashSet, HashSetExt};
 
 use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
@@ -29,7 +29,7 @@ pub struct FlightDefaults {
 
 /// Parses the wire format; a syntax or type error names the pointer where it occurred.
 pub fn parse_document(bytes: &[u8]) -> Result<FlightDocument, FlightError> {
-    super::shape::objects_only(bytes)?;
+    tracing::debug_span!("shape").in_scope(|| super::shape::objects_only(bytes))?;
     // Without path tracking first (a 1000-image block's 400k observations parse in little over
     // half the time); only a refused document is parsed again to say where.
     let mut de = serde_json::Deserializer::from_slice(bytes);
@@ -208,9 +208,10 @@ pub fn validate_document(
             "needs at least one exposure",
         ));
     }
-    // SipHash, not Fx: the ids are the poster's choice, and colliding ones must not make a
-    // document's validation quadratic. Keyed by the document's own strings, no copy per row.
-    let mut exposure_index = HashMap::new();
+    // Randomly seeded (foldhash), not Fx: the ids are the poster's choice, and colliding ones
+    // must not make a document's validation quadratic. Keyed by the document's own strings,
+    // no copy per row.
+    let mut exposure_index = HashMap::with_capacity(doc.exposures.len());
     let mut exposures = Vec::with_capacity(doc.exposures.len());
     for (i, e) in doc.exposures.iter().enumerate() {
         let p = |field: &str| format!("/exposures/{i}{field}");
@@ -299,7 +300,7 @@ pub fn validate_document(
             return Err(FlightError::invalid("/sigma_image_mm", "must be > 0"));
         }
     }
-    let mut seen_pairs = HashSet::new();
+    let mut seen_pairs = HashSet::with_capacity(doc.observations.len());
     let mut observations = Vec::with_capacity(doc.observations.len());
     for (i, o) in doc.observations.iter().enumerate() {
         let p = |field: &str| format!("/observations/{i}{field}");
@@ -314,7 +315,7 @@ pub fn validate_document(
         }
         let point = *point_index.entry(o.point.as_str()).or_insert_with(|| {
             points.push(GroundPoint {
-                id: o.point.clone(),
+                id: o.point.to_string(),
                 role: None,
                 xyz: None,
                 sigma_m: None,

@@ -250,8 +250,8 @@ impl FlightParts {
                 }
             };
             observations.push(ObservationDocument {
-                exposure: o.exposure.clone(),
-                point: o.point.clone(),
+                exposure: o.exposure.as_str().into(),
+                point: o.point.as_str().into(),
                 xy_mm,
                 sigma_mm: o.sigma_mm,
             });

@@ -208,8 +208,8 @@ pub fn assemble(
     let observation_docs = observations
         .iter()
         .map(|&(e, p, xy)| ObservationDocument {
-            exposure: exposures[e].id.clone(),
-            point: points[p].id.clone(),
+            exposure: exposures[e].id.as_str().into(),
+            point: points[p].id.as_str().into(),
             xy_mm: xy,
             sigma_mm: None,
         })

@@ -27,7 +27,16 @@ pub(super) struct SparseCholesky {
     perm_inv: Vec<usize>,
     l_values: Vec<f64>,
     factor_stack: MemBuffer,
+    /// The numeric factorisation on rayon's pool for a large system (see [`PARALLEL_DIM`]).
+    par: Par,
 }
+
+/// Systems of at least this dimension (the reduced camera system of a 5000-image block) are
+/// factorised on all of rayon's threads. Smaller ones cost more to split than to factor: on two
+/// cores the 1000-image block's (6006) took 25–37 ms in parallel against 11 ms on one thread.
+/// faer splits the supernodal updates in a fixed way for a given thread count, so the factor
+/// is the same to the bit from run to run.
+const PARALLEL_DIM: usize = 30_000;
 
 fn internal(message: &str) -> LinearSolverError {
     LinearSolverError::Internal {
@@ -73,7 +82,12 @@ impl SparseCholesky {
             }
             None => ((0..n).collect(), (0..n).collect()),
         };
-        let req = symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
+        let par = if n >= PARALLEL_DIM {
+            Par::rayon(0)
+        } else {
+            Par::Seq
+        };
+        let req = symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default());
         let l_values = vec![0.0; symbolic.len_val()];
         Ok(Self {
             symbolic,
@@ -82,6 +96,7 @@ impl SparseCholesky {
             perm_inv,
             l_values,
             factor_stack: MemBuffer::new(req),
+            par,
         })
     }
 
@@ -100,7 +115,7 @@ impl SparseCholesky {
                 a,
                 Side::Lower,
                 pivot_regularization(tolerance),
-                Par::Seq,
+                self.par,
                 MemStack::new(&mut self.factor_stack),
                 Default::default(),
             )
