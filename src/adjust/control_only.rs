@@ -29,10 +29,13 @@ use crate::flight::Flight;
 /// Adjusts `flight` with control only, starting from the integrated `solution` of `ip`. The
 /// body angles of the returned state are relative to `boresight` (radians, the integrated
 /// estimate); `keep_self_calibration` keeps the flight's self-calibration terms.
+///
+/// Where the integrated normal equations are reused, their point blocks are taken over
+/// (`solution.points` is left empty): a mission block's are the largest part of its memory.
 pub fn adjust(
     flight: &Flight,
     ip: &Problem,
-    solution: &Solution,
+    solution: &mut Solution,
     boresight: [f64; 3],
     keep_self_calibration: bool,
 ) -> Result<State, AdjustError> {
@@ -57,7 +60,7 @@ fn converged(s: Solution) -> Result<State, AdjustError> {
 fn adjust_from(
     flight: &Flight,
     ip: &Problem,
-    solution: &Solution,
+    solution: &mut Solution,
     boresight: [f64; 3],
     keep_self_calibration: bool,
     reuse_integrated: bool,
@@ -143,7 +146,7 @@ fn control_globals(ip: &Problem, cp: &Problem, state: &State) -> Vec<f64> {
 fn from_integrated(
     ip: &Problem,
     cp: &Problem,
-    solution: &Solution,
+    solution: &mut Solution,
 ) -> Option<([f64; 3], State, Linearised)> {
     for g in [GROUP_IMAGE, GROUP_CONTROL] {
         if ip.variance_factors[g] != cp.variance_factors[g] {
@@ -212,21 +215,17 @@ fn from_integrated(
             return None;
         }
     }
-    let points = solution
-        .points
-        .iter()
-        .map(|b| {
-            b.as_ref().map(|b| {
-                let mut b = b.clone();
-                b.w_globals = b
-                    .w_globals
-                    .iter()
-                    .filter_map(|(ci, w)| to_control[*ci].map(|c| (c, *w)))
-                    .collect();
-                b
-            })
-        })
-        .collect();
+    // Taken over, not copied: nothing needs the integrated blocks after this.
+    let mut points = std::mem::take(&mut solution.points);
+    for b in points.iter_mut().flatten() {
+        b.w_globals.retain_mut(|(ci, _)| match to_control[*ci] {
+            Some(c) => {
+                *ci = c;
+                true
+            }
+            None => false,
+        });
+    }
     Some((held, initial, (sys, points, cost)))
 }
 
@@ -262,11 +261,11 @@ mod tests {
             let flight = validate_document(&sim.document, &Default::default()).unwrap();
             let ip = Problem::new(&flight, Mode::Integrated);
             let initial = resection::initial_state(&ip).unwrap();
-            let solution = solver::solve(&ip, initial).unwrap();
+            let mut solution = solver::solve(&ip, initial).unwrap();
             let mut cp = Problem::new(&flight, Mode::ControlOnly);
             cp.origin = ip.origin;
             let (held, state, (sys, points, cost)) =
-                from_integrated(&ip, &cp, &solution).expect("reusable");
+                from_integrated(&ip, &cp, &mut solution).expect("reusable");
             cp.boresight_fixed = held;
             let (want, want_points, want_cost) =
                 assemble(&cp, &state, &covisibility_pattern(&cp), 0.0);
@@ -298,10 +297,14 @@ mod tests {
         let sim = paper_days(&PaperOptions::default(), 1, 5).pop().unwrap();
         let flight = validate_document(&sim.document, &Default::default()).unwrap();
         let ip = Problem::new(&flight, Mode::Integrated);
-        let solution = solver::solve(&ip, resection::initial_state(&ip).unwrap()).unwrap();
+        let mut solution = solver::solve(&ip, resection::initial_state(&ip).unwrap()).unwrap();
         let b = solution.state.boresight(&ip);
-        let reused = adjust_from(&flight, &ip, &solution, b, true, true).unwrap();
-        let own = adjust_from(&flight, &ip, &solution, b, true, false).unwrap();
+        let reused = adjust_from(&flight, &ip, &mut solution, b, true, true).unwrap();
+        assert!(
+            solution.points.is_empty(),
+            "the point blocks are taken over"
+        );
+        let own = adjust_from(&flight, &ip, &mut solution, b, true, false).unwrap();
         let mut moved: f64 = 0.0;
         for e in 0..flight.exposures.len() {
             let dx = (reused.centres[e] - own.centres[e]).norm();

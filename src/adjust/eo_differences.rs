@@ -14,10 +14,11 @@ use super::solver::Solution;
 use crate::flight::Flight;
 
 /// Runs the control-only adjustment and compares. `boresight` is the integrated estimate
-/// (radians); `self_calibration` whether to keep the flight's self-calibration terms.
+/// (radians). The control-only adjustment may take `integrated.points` over (see
+/// [`control_only::adjust`]): call this after everything else that needs them.
 pub fn eo_differences(
     flight: &Flight,
-    integrated: &Solution,
+    integrated: &mut Solution,
     integrated_problem: &Problem,
     boresight: [f64; 3],
 ) -> EoDifferences {
@@ -34,7 +35,7 @@ pub fn eo_differences(
             "a control-only adjustment needs at least 3 control points; the flight has {n_control}"
         ));
     }
-    let adjust =
+    let mut adjust =
         |keep| control_only::adjust(flight, integrated_problem, integrated, boresight, keep);
     // The reference keeps the flight's self-calibration where control alone determines it;
     // where it does not, the reference without it is used and recorded as such, so that days

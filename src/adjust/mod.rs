@@ -122,18 +122,21 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         Vec::new()
     };
 
-    // The control-only adjustment behind the EO differences, then the statistics: one after
-    // the other, each on all cores, so that the first one's memory is free again (and reused)
-    // before the second's and the peak is the larger of the two, not their sum.
-    let boresight_rad = solution.state.boresight(&problem);
-    let eo_differences = tracing::debug_span!("eo_differences")
-        .in_scope(|| eo_differences::eo_differences(flight, &solution, &problem, boresight_rad));
+    // The statistics, then the control-only adjustment behind the EO differences: one after
+    // the other, each on all cores. The control-only adjustment takes the integrated point
+    // blocks over once the statistics are done with them (its first normal equations are
+    // derived from them), so that one set of point blocks is alive at a time.
     let (q, stats) = match cached {
         Some(c) => c,
         None => tracing::debug_span!("statistics")
             .in_scope(|| cofactors_and_statistics(&problem, &solution.state, &solution))?,
     };
     let redundancy = statistics::redundancy(&problem, &solution);
+    let unknowns = solution.system.dimension() + 3 * solution.points.iter().flatten().count();
+    let boresight_rad = solution.state.boresight(&problem);
+    let eo_differences = tracing::debug_span!("eo_differences").in_scope(|| {
+        eo_differences::eo_differences(flight, &mut solution, &problem, boresight_rad)
+    });
     if redundancy <= 0 {
         return Err(AdjustError::undetermined(
             None,
@@ -186,7 +189,7 @@ pub fn adjust(flight: &Flight) -> Result<AdjustmentResult, AdjustError> {
         gnss_positions: count(ObservationGroup::GnssPosition),
         ins_attitudes: count(ObservationGroup::InsAttitude),
         control_points: count(ObservationGroup::Control),
-        unknowns: solution.system.dimension() + 3 * solution.points.iter().flatten().count(),
+        unknowns,
     };
     if let (true, Some(reason)) = (
         eo_differences.reference.as_deref() == Some("control_only"),

@@ -44,11 +44,10 @@ pub(super) struct Partial {
     /// Per exposure column 6e + a a run of ka slots: J_eᵀ(J_g − J_p Y_gᵀ).
     pub border_q: Vec<f64>,
     pub rhs_q: Vec<f64>,
-    pub blocks: Vec<Option<PointBlock>>,
 }
 
 impl Partial {
-    fn new(n_exposures: usize, n_blocks: usize, ka: usize, n_points: usize) -> Self {
+    fn new(n_exposures: usize, n_blocks: usize, ka: usize) -> Self {
         Self {
             cost: 0.0,
             u_diagonal: vec![Matrix6::zeros(); n_exposures],
@@ -58,7 +57,6 @@ impl Partial {
             gq: vec![0.0; ka * ka],
             border_q: vec![0.0; 6 * n_exposures * ka],
             rhs_q: vec![0.0; ka],
-            blocks: vec![None; n_points],
         }
     }
 
@@ -81,7 +79,6 @@ impl Partial {
         for (a, b) in pairs {
             a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
         }
-        self.blocks.extend(other.blocks);
     }
 }
 
@@ -124,35 +121,50 @@ fn sub_outer(block: &mut Matrix6<f64>, y: &Matrix6x3<f64>, w: &Matrix6x3<f64>, t
 }
 
 impl Context<'_> {
-    /// The points `points` (a range of point indices) linearised and eliminated.
+    /// The points `points` (a range of point indices) linearised and eliminated; their blocks
+    /// are written to `blocks` (one per point of the range, in the caller's array of all
+    /// points, so that no chunk's list is copied into another).
     ///
     /// On x86-64 CPUs with AVX2 the same code runs compiled for 4-wide vectors (no FMA, so the
     /// results are bitwise those of the baseline build).
-    pub fn chunk(&self, points: std::ops::Range<usize>) -> Partial {
+    pub fn chunk(
+        &self,
+        points: std::ops::Range<usize>,
+        blocks: &mut [Option<PointBlock>],
+    ) -> Partial {
         #[cfg(target_arch = "x86_64")]
         {
             if std::is_x86_feature_detected!("avx2") {
                 // SAFETY: AVX2 is available on this CPU (checked just above).
-                return unsafe { self.chunk_avx2(points) };
+                return unsafe { self.chunk_avx2(points, blocks) };
             }
         }
-        self.chunk_generic(points)
+        self.chunk_generic(points, blocks)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn chunk_avx2(&self, points: std::ops::Range<usize>) -> Partial {
-        self.chunk_generic(points)
+    fn chunk_avx2(
+        &self,
+        points: std::ops::Range<usize>,
+        blocks: &mut [Option<PointBlock>],
+    ) -> Partial {
+        self.chunk_generic(points, blocks)
     }
 
     #[inline(always)]
-    fn chunk_generic(&self, points: std::ops::Range<usize>) -> Partial {
+    fn chunk_generic(
+        &self,
+        points: std::ops::Range<usize>,
+        blocks: &mut [Option<PointBlock>],
+    ) -> Partial {
         let (problem, state, pattern, lambda) =
             (self.problem, self.state, self.pattern, self.lambda);
         let n_exp = problem.flight.exposures.len();
         let ka = self.img_cols.len();
         let first = points.start;
-        let mut out = Partial::new(n_exp, pattern.len(), ka, points.len());
+        debug_assert_eq!(blocks.len(), points.len());
+        let mut out = Partial::new(n_exp, pattern.len(), ka);
         let (mut gx, mut gy) = ([0.0; MAX_IMAGE_GLOBALS], [0.0; MAX_IMAGE_GLOBALS]);
         // The point's rows (exposure, J_e, J_p) and their image-global columns, kept for the
         // border pass.
@@ -278,7 +290,7 @@ impl Context<'_> {
                     axpy3_sub(&mut out.rhs_q, bp.x, y0, bp.y, y1, bp.z, y2);
                 }
             }
-            out.blocks[j - first] = Some(PointBlock {
+            blocks[j - first] = Some(PointBlock {
                 v,
                 v_inv: v_inv.unwrap_or_else(Matrix3::zeros),
                 bp,

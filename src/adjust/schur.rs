@@ -269,10 +269,27 @@ pub(super) fn assemble_in_chunks(
         prior_bp: &bp,
     };
     let ranges = point_chunks(n_points, chunks);
+    // Every point's block written in place by its chunk (disjoint slices of one array).
+    let mut blocks: Vec<Option<PointBlock>> = vec![None; n_points];
+    let mut slices = Vec::with_capacity(ranges.len());
+    let mut rest = blocks.as_mut_slice();
+    for range in &ranges {
+        let (head, tail) = rest.split_at_mut(range.len());
+        slices.push(head);
+        rest = tail;
+    }
     let partials: Vec<Partial> = if ranges.len() > 1 {
-        ranges.into_par_iter().map(|p| context.chunk(p)).collect()
+        ranges
+            .into_par_iter()
+            .zip(slices)
+            .map(|(p, out)| context.chunk(p, out))
+            .collect()
     } else {
-        ranges.into_iter().map(|p| context.chunk(p)).collect()
+        ranges
+            .into_iter()
+            .zip(slices)
+            .map(|(p, out)| context.chunk(p, out))
+            .collect()
     };
     // Summed in chunk order: the same bits on any number of threads.
     let mut partials = partials.into_iter();
@@ -321,7 +338,7 @@ pub(super) fn assemble_in_chunks(
             }
         }
     }
-    (sys, points.blocks, cost)
+    (sys, blocks, cost)
 }
 
 /// The points of a [`Problem::parallel`] block are eliminated in this many chunks on rayon's

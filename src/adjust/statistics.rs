@@ -183,28 +183,43 @@ pub fn point_statistics(
         ne,
         m6,
     };
-    let chunk =
-        |(c, blocks): (usize, &[Option<PointBlock>])| context.chunk(c * POINT_CHUNK, blocks);
-    let chunks: Vec<PointChunk> = if problem.parallel() {
+    // Every chunk writes its points' Q_pp and its rows (one per kept observation) in place,
+    // into disjoint parts of the two arrays: no chunk's list is copied into another.
+    let rows_per_chunk: Vec<usize> = solution
+        .points
+        .chunks(POINT_CHUNK)
+        .map(|c| c.iter().flatten().map(|b| b.w_exposures.len()).sum())
+        .collect();
+    let mut points: Vec<Option<Matrix3<f64>>> = vec![None; solution.points.len()];
+    let n_priors = prior_count(problem);
+    let mut out = Vec::with_capacity(rows_per_chunk.iter().sum::<usize>() + n_priors);
+    out.resize(rows_per_chunk.iter().sum(), UNWRITTEN);
+    let mut row_slices = Vec::with_capacity(rows_per_chunk.len());
+    let mut rest = out.as_mut_slice();
+    for n in &rows_per_chunk {
+        let (head, tail) = rest.split_at_mut(*n);
+        row_slices.push(head);
+        rest = tail;
+    }
+    let chunk = |(c, ((blocks, q), rows)): (usize, PointChunk<'_>)| {
+        context.chunk(c * POINT_CHUNK, blocks, q, rows);
+    };
+    if problem.parallel() {
         solution
             .points
             .par_chunks(POINT_CHUNK)
+            .zip(points.par_chunks_mut(POINT_CHUNK))
+            .zip(row_slices)
             .enumerate()
-            .map(chunk)
-            .collect()
+            .for_each(chunk);
     } else {
         solution
             .points
             .chunks(POINT_CHUNK)
+            .zip(points.chunks_mut(POINT_CHUNK))
+            .zip(row_slices)
             .enumerate()
-            .map(chunk)
-            .collect()
-    };
-    let mut points = Vec::with_capacity(solution.points.len());
-    let mut out = Vec::with_capacity(chunks.iter().map(|(_, rows)| rows.len()).sum());
-    for (q, rows) in chunks {
-        points.extend(q);
-        out.extend(rows);
+            .for_each(chunk);
     }
     let q = Cofactors { camera, points };
     let active = problem.active_columns().0;
@@ -214,8 +229,27 @@ pub fn point_statistics(
     (q, out)
 }
 
-/// Q_pp of a chunk's points and the statistics of their image rows.
-type PointChunk = (Vec<Option<Matrix3<f64>>>, Vec<ObservationStatistic>);
+/// A chunk's point blocks, where its Q_pp go and where its image rows' statistics go.
+type PointChunk<'a> = (
+    (&'a [Option<PointBlock>], &'a mut [Option<Matrix3<f64>>]),
+    &'a mut [ObservationStatistic],
+);
+
+/// What a row of [`point_statistics`]' array holds until its chunk writes it.
+const UNWRITTEN: ObservationStatistic = ObservationStatistic {
+    group: GROUP_IMAGE,
+    observation: None,
+    exposure: None,
+    point: None,
+    v: Rows {
+        len: 0,
+        x: [0.0; 3],
+    },
+    redundancy: Rows {
+        len: 0,
+        x: [0.0; 3],
+    },
+};
 
 /// Points per unit of parallel work in [`point_statistics`]: a fixed size, so that the split
 /// does not depend on the thread count.
@@ -233,13 +267,19 @@ struct PointContext<'a> {
 }
 
 impl PointContext<'_> {
-    /// Q_pp and the image rows' statistics of the points `first..first + blocks.len()`.
-    fn chunk(&self, first: usize, blocks: &[Option<PointBlock>]) -> PointChunk {
+    /// Q_pp (into `points`) and the image rows' statistics (into `out`, one per kept
+    /// observation) of the points `first..first + blocks.len()`.
+    fn chunk(
+        &self,
+        first: usize,
+        blocks: &[Option<PointBlock>],
+        points: &mut [Option<Matrix3<f64>>],
+        out: &mut [ObservationStatistic],
+    ) {
         let (problem, state, ne, m6) = (self.problem, self.state, self.ne, self.m6);
         let (active, _) = problem.active_columns();
         let qc = self.camera;
-        let mut points: Vec<Option<Matrix3<f64>>> = vec![None; blocks.len()];
-        let mut out = Vec::new();
+        let mut written = 0;
         let mut t = Vec::new();
         let mut qpc: Vec<Vector3<f64>> = Vec::new();
         let mut jc = vec![[0.0; 2]; ne];
@@ -320,17 +360,18 @@ impl PointContext<'_> {
                     let jp = row.j_point.row(r);
                     d[r] += (jp * qpp).dot(&jp);
                 }
-                out.push(ObservationStatistic {
+                out[written] = ObservationStatistic {
                     group: GROUP_IMAGE,
                     observation: Some(i),
                     exposure: None,
                     point: Some(j),
                     v: Rows::new(&[row.r.x, row.r.y]),
                     redundancy: Rows::new(&[1.0 - d[0], 1.0 - d[1]]),
-                });
+                };
+                written += 1;
             }
         }
-        (points, out)
+        debug_assert_eq!(written, out.len(), "one row per kept observation");
     }
 }
 
