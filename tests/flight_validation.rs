@@ -195,3 +195,47 @@ fn gruen44_is_refused_by_name_as_not_offered() {
         );
     }
 }
+
+/// A point measured twice in one exposure is refused at the first repeat in document order,
+/// whichever point it is and however many times it repeats; the same point in two exposures,
+/// or two points in one exposure, is not a repeat.
+#[test]
+fn a_point_measured_twice_in_one_exposure_is_refused_at_its_first_repeat() {
+    let obs = |d: &mut Value| d["observations"].as_array_mut().unwrap().clone();
+    let mut d = valid();
+    let mut list = obs(&mut d);
+    // G3 in 1002 again at the end, G1 in 1001 again (twice) before it.
+    list.push(json!({"exposure": "1001", "point": "G1", "xy_mm": [0.5, 0.5]}));
+    list.push(json!({"exposure": "1002", "point": "G3", "xy_mm": [0.5, 0.5]}));
+    list.push(json!({"exposure": "1001", "point": "G1", "xy_mm": [0.7, 0.5]}));
+    let n = list.len();
+    d["observations"] = Value::Array(list);
+    let e = refuse(&d);
+    assert_eq!(e.pointer(), format!("/observations/{}/point", n - 3), "{e}");
+    assert!(
+        e.to_string()
+            .contains(r#"point "G1" is measured twice in exposure "1001""#),
+        "{e}"
+    );
+
+    // A pair measured early in the list repeats one measured later in the file order: the
+    // later occurrence is the repeat, whichever was written first in the valid document.
+    let mut d = valid();
+    let mut list = obs(&mut d);
+    list.insert(
+        2,
+        json!({"exposure": "1002", "point": "G3", "xy_mm": [0.5, 0.5]}),
+    );
+    d["observations"] = Value::Array(list);
+    let e = refuse(&d);
+    // G3 in 1002 is observation 7 of the valid document, 8 after the insertion at 2.
+    assert_eq!(e.pointer(), "/observations/8/point", "{e}");
+
+    // A new point in an exposure, and a known point in a new pairing, pass.
+    let mut d = valid();
+    let mut list = obs(&mut d);
+    list.push(json!({"exposure": "1001", "point": "T9", "xy_mm": [0.5, 0.5]}));
+    list.push(json!({"exposure": "1002", "point": "T9", "xy_mm": [0.6, 0.5]}));
+    d["observations"] = Value::Array(list);
+    parse_flight(&serde_json::to_vec(&d).unwrap(), &Default::default()).unwrap();
+}

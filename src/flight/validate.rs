@@ -1,6 +1,6 @@
 //! From bytes to a validated [`Flight`]: every refusal names its JSON pointer.
 
-use foldhash::{HashMap, HashMapExt, HashSet, HashSetExt};
+use foldhash::{HashMap, HashMapExt};
 
 use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
@@ -45,6 +45,44 @@ pub fn parse_document(bytes: &[u8]) -> Result<FlightDocument, FlightError> {
         }
     })?;
     Ok(doc)
+}
+
+/// The first observation (in document order) that repeats an earlier one's exposure and
+/// point. The observations are grouped by point (a counting sort) and each point's few
+/// exposures sorted: linear in the observations, where a hash set of all pairs costs a cache
+/// miss per observation of a mission block.
+fn first_repeated_pair(observations: &[ImageObservation], n_points: usize) -> Option<usize> {
+    let mut start = vec![0usize; n_points + 1];
+    for o in observations {
+        start[o.point + 1] += 1;
+    }
+    for p in 0..n_points {
+        start[p + 1] += start[p];
+    }
+    let mut next = start.clone();
+    let mut by_point = vec![0usize; observations.len()];
+    for (i, o) in observations.iter().enumerate() {
+        by_point[next[o.point]] = i;
+        next[o.point] += 1;
+    }
+    let mut first: Option<usize> = None;
+    let mut pairs: Vec<(usize, usize)> = Vec::new();
+    for p in 0..n_points {
+        pairs.clear();
+        pairs.extend(
+            by_point[start[p]..start[p + 1]]
+                .iter()
+                .map(|&i| (observations[i].exposure, i)),
+        );
+        pairs.sort_unstable();
+        // Within a run of one exposure the second entry is its first repeat.
+        for w in pairs.windows(2) {
+            if w[0].0 == w[1].0 && first.is_none_or(|f| w[1].1 < f) {
+                first = Some(w[1].1);
+            }
+        }
+    }
+    first
 }
 
 /// Parses and validates in one step.
@@ -300,7 +338,6 @@ pub fn validate_document(
             return Err(FlightError::invalid("/sigma_image_mm", "must be > 0"));
         }
     }
-    let mut seen_pairs = HashSet::with_capacity(doc.observations.len());
     let mut observations = Vec::with_capacity(doc.observations.len());
     for (i, o) in doc.observations.iter().enumerate() {
         let p = |field: &str| format!("/observations/{i}{field}");
@@ -324,15 +361,6 @@ pub fn validate_document(
             });
             points.len() - 1
         });
-        if !seen_pairs.insert((exposure, point)) {
-            return Err(FlightError::invalid(
-                p("/point"),
-                format!(
-                    "point {:?} is measured twice in exposure {:?}",
-                    o.point, o.exposure
-                ),
-            ));
-        }
         finite(&o.xy_mm, || p("/xy_mm"))?;
         let sigma_mm = match (o.sigma_mm, doc.sigma_image_mm) {
             (Some(s), _) if s.is_finite() && s > 0.0 => s,
@@ -353,6 +381,17 @@ pub fn validate_document(
             xy_mm: o.xy_mm,
             sigma_mm,
         });
+    }
+
+    if let Some(i) = first_repeated_pair(&observations, points.len()) {
+        let o = &doc.observations[i];
+        return Err(FlightError::invalid(
+            format!("/observations/{i}/point"),
+            format!(
+                "point {:?} is measured twice in exposure {:?}",
+                o.point, o.exposure
+            ),
+        ));
     }
 
     let options = resolve_options(doc, defaults, to_rad)?;

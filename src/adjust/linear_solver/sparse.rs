@@ -27,16 +27,7 @@ pub(super) struct SparseCholesky {
     perm_inv: Vec<usize>,
     l_values: Vec<f64>,
     factor_stack: MemBuffer,
-    /// The numeric factorisation on rayon's pool for a large system (see [`PARALLEL_DIM`]).
-    par: Par,
 }
-
-/// Systems of at least this dimension (the reduced camera system of a 5000-image block) are
-/// factorised on all of rayon's threads. Smaller ones cost more to split than to factor: on two
-/// cores the 1000-image block's (6006) took 25–37 ms in parallel against 11 ms on one thread.
-/// faer splits the supernodal updates in a fixed way for a given thread count, so the factor
-/// is the same to the bit from run to run.
-const PARALLEL_DIM: usize = 30_000;
 
 fn internal(message: &str) -> LinearSolverError {
     LinearSolverError::Internal {
@@ -82,12 +73,7 @@ impl SparseCholesky {
             }
             None => ((0..n).collect(), (0..n).collect()),
         };
-        let par = if n >= PARALLEL_DIM {
-            Par::rayon(0)
-        } else {
-            Par::Seq
-        };
-        let req = symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default());
+        let req = symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
         let l_values = vec![0.0; symbolic.len_val()];
         Ok(Self {
             symbolic,
@@ -96,12 +82,16 @@ impl SparseCholesky {
             perm_inv,
             l_values,
             factor_stack: MemBuffer::new(req),
-            par,
         })
     }
 
     /// Numeric factorisation of the scaled matrix. Returns the ORIGINAL indices of the columns
     /// whose pivot fell below `tolerance`, in elimination order.
+    ///
+    /// On one thread: faer's parallel supernodal factorisation (`Par::rayon`) was measured
+    /// slower on two cores at every block size tried — the 1000-image block's system (6006)
+    /// 25–37 ms against 11 ms, the 5000-image block's (30006) 200–210 ms against 83–87 ms —
+    /// with the same factor to the bit either way.
     pub(super) fn factor(
         &mut self,
         pattern: &SparsePattern,
@@ -115,7 +105,7 @@ impl SparseCholesky {
                 a,
                 Side::Lower,
                 pivot_regularization(tolerance),
-                self.par,
+                Par::Seq,
                 MemStack::new(&mut self.factor_stack),
                 Default::default(),
             )
