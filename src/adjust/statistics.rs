@@ -146,7 +146,7 @@ pub fn cofactors_and_statistics(
 /// gathered once for the Jc Qcc Jcᵀ of all its rows.
 ///
 /// Points are independent: they are taken in fixed chunks (on rayon's pool where the block
-/// is [`Problem::parallel`]) and the chunks' rows joined in point order, so every figure is
+/// is [`Problem::parallel`]), each writing its rows in place in point order, so every figure is
 /// the same to the bit on any number of threads.
 pub fn point_statistics(
     problem: &Problem,

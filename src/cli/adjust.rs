@@ -131,7 +131,7 @@ fn to_json(result: &AdjustmentResult, compact: bool) -> String {
 
 pub fn run(args: AdjustArgs) -> ExitCode {
     if args.timings {
-        // Each span's busy time as it closes; `RUST_LOG` may widen the filter.
+        // Each span's busy time as it closes; `RUST_LOG`, where set, replaces the filter.
         let filter = tracing_subscriber::EnvFilter::try_from_default_env()
             .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("dgcal=debug"));
         let _already = tracing_subscriber::fmt()
