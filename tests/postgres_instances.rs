@@ -85,11 +85,23 @@ async fn two_instances_one_killed_every_flight_once_and_as_on_sqlite() {
     let acknowledged: Vec<(String, i64)> = acked_a.into_iter().chain(acked_b).collect();
     assert_eq!(acknowledged.len(), FLIGHTS);
 
-    // SIGKILL instance A while it holds a job: its lease lapses and B takes the job back.
+    // SIGKILL instance A while it holds a job: its lease lapses and B takes the job back. A is
+    // frozen (SIGSTOP) before each look, so that the job seen running cannot finish between
+    // the look and the kill (a paper flight adjusts in about a millisecond).
     let pool = sqlx::PgPool::connect(&db).await.unwrap();
     let owner = format!("%:{}:%", a.id());
+    let signal = |name: &str| {
+        let status = std::process::Command::new("kill")
+            .args([name, &a.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(status.success(), "kill {name}");
+    };
     let mut held = 0i64;
     for _ in 0..2000 {
+        signal("-STOP");
+        // A commit A sent just before it stopped lands meanwhile.
+        tokio::time::sleep(Duration::from_millis(20)).await;
         held = sqlx::query_scalar(
             "select count(*) from jobs where state = 'running' and lease_owner like $1",
         )
@@ -100,7 +112,8 @@ async fn two_instances_one_killed_every_flight_once_and_as_on_sqlite() {
         if held > 0 {
             break;
         }
-        tokio::time::sleep(Duration::from_millis(2)).await;
+        signal("-CONT");
+        tokio::time::sleep(Duration::from_millis(3)).await;
     }
     assert!(held > 0, "instance A never ran a job");
     a.kill().unwrap();
