@@ -271,13 +271,7 @@ pub(super) fn assemble_in_chunks(
     let ranges = point_chunks(n_points, chunks);
     // Every point's block written in place by its chunk (disjoint slices of one array).
     let mut blocks: Vec<Option<PointBlock>> = vec![None; n_points];
-    let mut slices = Vec::with_capacity(ranges.len());
-    let mut rest = blocks.as_mut_slice();
-    for range in &ranges {
-        let (head, tail) = rest.split_at_mut(range.len());
-        slices.push(head);
-        rest = tail;
-    }
+    let slices = consecutive_parts(&mut blocks, ranges.iter().map(ExactSizeIterator::len));
     let partials: Vec<Partial> = if ranges.len() > 1 {
         ranges
             .into_par_iter()
@@ -344,6 +338,23 @@ pub(super) fn assemble_in_chunks(
 /// The points of a [`Problem::parallel`] block are eliminated in this many chunks on rayon's
 /// pool, others in one: a fixed number, so that the sums never depend on the thread count.
 const POINT_CHUNKS: usize = 4;
+
+/// `slice` cut into consecutive parts of the given lengths, front to back (for chunks that
+/// write their share of one array in place, in parallel).
+pub(super) fn consecutive_parts<T>(
+    slice: &mut [T],
+    lengths: impl IntoIterator<Item = usize>,
+) -> Vec<&mut [T]> {
+    let mut rest = slice;
+    lengths
+        .into_iter()
+        .map(|n| {
+            let (head, tail) = std::mem::take(&mut rest).split_at_mut(n);
+            rest = tail;
+            head
+        })
+        .collect()
+}
 
 /// `chunks` (at least one) consecutive point ranges covering `0..n_points`.
 fn point_chunks(n_points: usize, chunks: usize) -> Vec<std::ops::Range<usize>> {

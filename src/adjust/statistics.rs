@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use super::evaluate::{PriorRow, State, frames, image_row, prior_count, prior_rows};
 use super::problem::{GROUP_IMAGE, ObservationGroup, PerGroup, Problem};
 use super::reduced_factor::CameraCofactors;
-use super::schur::PointBlock;
+use super::schur::{PointBlock, consecutive_parts};
 use super::solver::Solution;
 
 /// Covariances (cofactors: multiply by σ0² for variances).
@@ -191,16 +191,10 @@ pub fn point_statistics(
         .map(|c| c.iter().flatten().map(|b| b.w_exposures.len()).sum())
         .collect();
     let mut points: Vec<Option<Matrix3<f64>>> = vec![None; solution.points.len()];
-    let n_priors = prior_count(problem);
-    let mut out = Vec::with_capacity(rows_per_chunk.iter().sum::<usize>() + n_priors);
-    out.resize(rows_per_chunk.iter().sum(), UNWRITTEN);
-    let mut row_slices = Vec::with_capacity(rows_per_chunk.len());
-    let mut rest = out.as_mut_slice();
-    for n in &rows_per_chunk {
-        let (head, tail) = rest.split_at_mut(*n);
-        row_slices.push(head);
-        rest = tail;
-    }
+    let n_rows: usize = rows_per_chunk.iter().sum();
+    let mut out = Vec::with_capacity(n_rows + prior_count(problem));
+    out.resize(n_rows, UNWRITTEN);
+    let row_slices = consecutive_parts(&mut out, rows_per_chunk);
     let chunk = |(c, ((blocks, q), rows)): (usize, PointChunk<'_>)| {
         context.chunk(c * POINT_CHUNK, blocks, q, rows);
     };
